@@ -1,0 +1,80 @@
+"""gridforming: simulate networks of grid-forming converters.
+
+Flat public API::
+
+    import gridforming as gf
+    case = gf.load_case("paper-smib")     # or gf.from_pandapower, gf.from_networkx, gf.mesh
+    run = gf.simulate(case, controller="ph-lvoc",
+                      params={"alpha_kVMW": 0.04, "eta": 1.4, "k": 1.17},
+                      t_end=4.0, events=[gf.SetPoint(1.0, "vsc", p_mw=2.5, q_mvar=0.0)])
+    run.signal("P", converter="vsc"); run.to_pandas(); run.save("runs.h5")
+    gf.open_run("runs.h5", run.run_id)
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from .case import Case, CaseBuilder, Dispatch  # noqa: E402
+from .cases import list_cases, load_case, mesh  # noqa: E402
+from .controllers import CONTROLLERS  # noqa: E402
+from .errors import (  # noqa: E402
+    GridformingError,
+    InputError,
+    PowerFlowError,
+    SimulationError,
+    StoreError,
+)
+from .events import (  # noqa: E402
+    BranchReclose,
+    BranchTrip,
+    BusFault,
+    ConverterTrip,
+    GridFrequencyStep,
+    GridPhaseJump,
+    GridSag,
+    LoadChange,
+    SetPoint,
+    parse_event,
+)
+from .network.powerflow import dispatch, solve_powerflow  # noqa: E402
+from .results import Run  # noqa: E402
+from .simulate import simulate  # noqa: E402
+from .system import System  # noqa: E402
+
+
+def from_pandapower(net, converters=None, **kwargs) -> Case:
+    """Case from a pandapower net (see :mod:`gridforming.importers.pandapower`)."""
+    from .importers.pandapower import from_pandapower as _f
+
+    return _f(net, converters=converters, **kwargs)
+
+
+def from_networkx(G, **kwargs) -> Case:
+    """Case from a networkx graph (see :mod:`gridforming.importers.networkx`)."""
+    from .importers.networkx import from_networkx as _f
+
+    return _f(G, **kwargs)
+
+
+def open_run(path, run_id: str | None = None) -> Run:
+    """Read back a run written by :meth:`Run.save` (see :mod:`gridforming.store`)."""
+    from .store import open_run as _o
+
+    return _o(path, run_id)
+
+
+def list_runs(path) -> list[dict]:
+    from .store import list_runs as _l
+
+    return _l(path)
+
+
+__all__ = [
+    "Case", "CaseBuilder", "Dispatch", "list_cases", "load_case", "mesh", "CONTROLLERS",
+    "GridformingError", "InputError", "PowerFlowError", "SimulationError", "StoreError",
+    "BranchReclose", "BranchTrip", "BusFault", "ConverterTrip", "GridFrequencyStep",
+    "GridPhaseJump", "GridSag", "LoadChange", "SetPoint", "parse_event", "dispatch",
+    "solve_powerflow", "Run", "simulate", "System", "from_pandapower", "from_networkx",
+    "open_run", "list_runs", "__version__",
+]

@@ -1,0 +1,493 @@
+"""The case: a network with its converters, in per unit on one system base.
+
+A :class:`Case` is plain data (MODEL.md sections 1, 2 and 4):
+
+* buses with a name and a nominal line-to-line voltage ``vn_kv`` (the
+  voltage base of their level);
+* series branches (pi-model lines and two-winding transformers) with
+  ``r``, ``x`` (pu on the system base), total charging susceptance ``b``,
+  off-nominal tap ratio ``tap`` (on the from side) and phase shift ``shift``;
+* fixed shunts ``y`` (pu admittance at 1 pu voltage);
+* loads ``s`` = P + jQ drawn at the dispatch (pu); during the simulation a
+  load is a constant impedance taken at its dispatch voltage;
+* Thevenin sources (grids): internal voltage ``v`` (pu, complex) behind
+  ``z`` (pu); ``z = 0`` is an ideal source that fixes its bus voltage;
+* converters: name, PCC bus, rating ``s_mva``, coupling impedance ``z``
+  (pu on the converter's own rating) and a power-flow specification
+  (``p``, ``q`` or ``vm`` at the converter's internal voltage node, pu on
+  the system base).
+
+The dispatch (a power flow, :mod:`gridforming.network.powerflow`) fills
+:attr:`Case.dispatch`.  Everything is validated by :meth:`Case.validate`,
+which names the element and the value it rejects.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError
+
+
+def _arr(x, dtype=float) -> np.ndarray:
+    return np.asarray(x, dtype=dtype).reshape(-1)
+
+
+@dataclass
+class Buses:
+    names: list[str]
+    vn_kv: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+@dataclass
+class Branches:
+    """Series branches; ``kind`` is "line" or "trafo"."""
+
+    names: list[str]
+    f: np.ndarray
+    t: np.ndarray
+    r: np.ndarray
+    x: np.ndarray
+    b: np.ndarray
+    tap: np.ndarray
+    shift: np.ndarray
+    kind: list[str]
+    in_service: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    @property
+    def z(self) -> np.ndarray:
+        return self.r + 1j * self.x
+
+
+@dataclass
+class Shunts:
+    names: list[str]
+    bus: np.ndarray
+    y: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+@dataclass
+class Loads:
+    names: list[str]
+    bus: np.ndarray
+    s: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+@dataclass
+class Sources:
+    names: list[str]
+    bus: np.ndarray
+    v: np.ndarray
+    z: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+@dataclass
+class Converters:
+    """Converters; power-flow ``mode`` is "pq", "pv" or "slack".
+
+    ``p``/``q``/``vm`` are the power-flow set-points at the converter's
+    internal voltage node (pu on the system base; ``vm`` in pu of the
+    bus voltage base).  ``z`` is on the converter's own rating ``s_mva``.
+    """
+
+    names: list[str]
+    bus: np.ndarray
+    s_mva: np.ndarray
+    z: np.ndarray
+    p: np.ndarray
+    q: np.ndarray
+    vm: np.ndarray
+    mode: list[str]
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+@dataclass
+class Dispatch:
+    """A solved operating point (pu on the system base).
+
+    ``v_bus``: bus voltages; ``v_conv``: converter internal voltages;
+    ``s_conv``: P + jQ leaving each converter's internal node;
+    ``s_src``: P + jQ delivered by each source's internal node.
+    """
+
+    v_bus: np.ndarray
+    v_conv: np.ndarray
+    s_conv: np.ndarray
+    s_src: np.ndarray
+    iterations: int = 0
+    method: str = ""
+
+
+@dataclass
+class Case:
+    """A network with converters, per unit on ``s_base_mva`` (MODEL.md 1-2)."""
+
+    name: str
+    s_base_mva: float
+    f0_hz: float
+    buses: Buses
+    branches: Branches
+    shunts: Shunts
+    loads: Loads
+    sources: Sources
+    converters: Converters
+    dispatch: Dispatch | None = None
+    description: str = ""
+    meta: dict = field(default_factory=dict)
+
+    # ------------------------------------------------------------------
+    @property
+    def w0(self) -> float:
+        return 2.0 * np.pi * self.f0_hz
+
+    @property
+    def n_conv(self) -> int:
+        return len(self.converters)
+
+    def copy(self) -> Case:
+        return copy.deepcopy(self)
+
+    def bus_index(self, name, what: str = "bus") -> int:
+        """Index of a bus given by name (or an integer index)."""
+        return _lookup(self.buses.names, name, what)
+
+    def converter_index(self, name) -> int:
+        return _lookup(self.converters.names, name, "converter")
+
+    def branch_index(self, name) -> int:
+        return _lookup(self.branches.names, name, "branch")
+
+    def load_index(self, name) -> int:
+        return _lookup(self.loads.names, name, "load")
+
+    def source_index(self, name) -> int:
+        return _lookup(self.sources.names, name, "source")
+
+    def conv_scale(self) -> np.ndarray:
+        """s_k = S_base / S_rated,k: system pu power -> converter pu power."""
+        return self.s_base_mva / self.converters.s_mva
+
+    # ------------------------------------------------------------------
+    def validate(self) -> Case:
+        """Check every element; raise :class:`InputError` naming the first bad one."""
+        nb = len(self.buses)
+        if not (np.isfinite(self.s_base_mva) and self.s_base_mva > 0):
+            raise InputError(f'case "{self.name}": s_base_mva must be > 0, got {self.s_base_mva}')
+        if not (np.isfinite(self.f0_hz) and self.f0_hz > 0):
+            raise InputError(f'case "{self.name}": f0_hz must be > 0, got {self.f0_hz}')
+        if nb == 0:
+            raise InputError(f'case "{self.name}": has no buses')
+        for table, kind in (
+            (self.buses, "bus"),
+            (self.branches, "branch"),
+            (self.shunts, "shunt"),
+            (self.loads, "load"),
+            (self.sources, "source"),
+            (self.converters, "converter"),
+        ):
+            seen = set()
+            for nm in table.names:
+                if nm in seen:
+                    raise InputError(f'duplicate {kind} name "{nm}"')
+                seen.add(nm)
+        for i, nm in enumerate(self.buses.names):
+            v = self.buses.vn_kv[i]
+            if not (np.isfinite(v) and v > 0):
+                raise InputError(f'bus "{nm}": vn_kv must be > 0, got {v}')
+        br = self.branches
+        for i, nm in enumerate(br.names):
+            for end, idx in (("from", br.f[i]), ("to", br.t[i])):
+                if not 0 <= idx < nb:
+                    raise InputError(f'branch "{nm}": {end} bus index {idx} does not exist')
+            if br.f[i] == br.t[i]:
+                raise InputError(f'branch "{nm}": connects bus "{self.buses.names[br.f[i]]}" to itself')
+            for fld in ("r", "x", "b", "tap", "shift"):
+                val = getattr(br, fld)[i]
+                if not np.isfinite(val):
+                    raise InputError(f'branch "{nm}": {fld} must be finite, got {val}')
+            if br.r[i] < 0:
+                raise InputError(f'branch "{nm}": r must be >= 0, got {br.r[i]}')
+            if br.r[i] == 0 and br.x[i] == 0:
+                raise InputError(f'branch "{nm}": impedance r + jx must be nonzero, got 0')
+            if br.x[i] < 0 and br.kind[i] == "line":
+                raise InputError(f'branch "{nm}": x must be >= 0 for a line, got {br.x[i]}')
+            if br.tap[i] <= 0:
+                raise InputError(f'branch "{nm}": tap must be > 0, got {br.tap[i]}')
+        for tab, kind in ((self.shunts, "shunt"), (self.loads, "load")):
+            for i, nm in enumerate(tab.names):
+                if not 0 <= tab.bus[i] < nb:
+                    raise InputError(f'{kind} "{nm}": bus index {tab.bus[i]} does not exist')
+                val = tab.y[i] if kind == "shunt" else tab.s[i]
+                if not np.isfinite(val):
+                    raise InputError(f'{kind} "{nm}": value must be finite, got {val}')
+        src = self.sources
+        for i, nm in enumerate(src.names):
+            if not 0 <= src.bus[i] < nb:
+                raise InputError(f'source "{nm}": bus index {src.bus[i]} does not exist')
+            if not (np.isfinite(src.v[i]) and np.isfinite(src.z[i])):
+                raise InputError(f'source "{nm}": v and z must be finite, got v={src.v[i]}, z={src.z[i]}')
+            if src.z[i].real < 0:
+                raise InputError(f'source "{nm}": r_th must be >= 0, got {src.z[i].real}')
+        cv = self.converters
+        if len(cv) == 0:
+            raise InputError(f'case "{self.name}": has no converters')
+        for i, nm in enumerate(cv.names):
+            if not 0 <= cv.bus[i] < nb:
+                raise InputError(f'converter "{nm}": bus index {cv.bus[i]} does not exist')
+            if not (np.isfinite(cv.s_mva[i]) and cv.s_mva[i] > 0):
+                raise InputError(f'converter "{nm}": s_mva must be > 0, got {cv.s_mva[i]}')
+            z = cv.z[i]
+            if not np.isfinite(z):
+                raise InputError(f'converter "{nm}": z_c must be finite, got {z}')
+            if z.real < 0:
+                raise InputError(f'converter "{nm}": r_c must be >= 0, got {z.real}')
+            if z.imag < 0:
+                raise InputError(f'converter "{nm}": x_c must be >= 0, got {z.imag}')
+            if z == 0:
+                raise InputError(f'converter "{nm}": coupling impedance z_c must be nonzero, got 0')
+            if cv.mode[i] not in ("pq", "pv", "slack"):
+                raise InputError(f'converter "{nm}": mode must be pq, pv or slack, got {cv.mode[i]!r}')
+            for fld in ("p", "q", "vm"):
+                val = getattr(cv, fld)[i]
+                if not np.isfinite(val):
+                    raise InputError(f'converter "{nm}": set-point {fld} must be finite, got {val}')
+            if cv.mode[i] in ("pv", "slack") and cv.vm[i] <= 0:
+                raise InputError(f'converter "{nm}": vm must be > 0, got {cv.vm[i]}')
+        self._check_connected()
+        return self
+
+    def _check_connected(self) -> None:
+        """Every bus must reach a converter or a source through in-service branches."""
+        import scipy.sparse as sp
+        from scipy.sparse.csgraph import connected_components
+
+        nb = len(self.buses)
+        br = self.branches
+        on = br.in_service.astype(bool)
+        a = sp.coo_matrix((np.ones(on.sum()), (br.f[on], br.t[on])), shape=(nb, nb))
+        ncomp, lab = connected_components(a, directed=False)
+        anchored = np.zeros(ncomp, bool)
+        anchored[lab[self.converters.bus]] = True
+        if len(self.sources):
+            anchored[lab[self.sources.bus]] = True
+        for c in range(ncomp):
+            if not anchored[c]:
+                members = np.flatnonzero(lab == c)
+                first = self.buses.names[members[0]]
+                raise InputError(
+                    f'disconnected network: bus "{first}" ({len(members)} bus(es) in its island) '
+                    "reaches no converter or source"
+                )
+
+    # ------------------------------------------------------------------
+    def summary(self) -> str:
+        s = (
+            f"case {self.name}: {len(self.buses)} buses, {len(self.branches)} branches, "
+            f"{len(self.loads)} loads, {len(self.sources)} sources, {self.n_conv} converters; "
+            f"S_base = {self.s_base_mva:g} MVA, f0 = {self.f0_hz:g} Hz"
+        )
+        return s
+
+    def to_dict(self) -> dict:
+        """Plain arrays and lists (for HDF5); inverse: :meth:`from_dict`."""
+        out = {
+            "name": self.name,
+            "s_base_mva": float(self.s_base_mva),
+            "f0_hz": float(self.f0_hz),
+            "description": self.description,
+        }
+        for tab in ("buses", "branches", "shunts", "loads", "sources", "converters"):
+            t = getattr(self, tab)
+            out[tab] = {k: (list(v) if isinstance(v, list) else np.asarray(v)) for k, v in vars(t).items()}
+        if self.dispatch is not None:
+            out["dispatch"] = {k: v for k, v in vars(self.dispatch).items()}
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Case:
+        tabs = {
+            "buses": Buses,
+            "branches": Branches,
+            "shunts": Shunts,
+            "loads": Loads,
+            "sources": Sources,
+            "converters": Converters,
+        }
+        kw = {}
+        for tab, klass in tabs.items():
+            fields = {}
+            for k, v in d[tab].items():
+                if isinstance(v, list | tuple):
+                    fields[k] = [x.decode() if isinstance(x, bytes) else str(x) for x in v]
+                else:
+                    fields[k] = np.asarray(v)
+            kw[tab] = klass(**fields)
+        disp = None
+        if "dispatch" in d:
+            dd = d["dispatch"]
+            disp = Dispatch(
+                **{
+                    k: (np.asarray(v) if k not in ("iterations", "method") else v)
+                    for k, v in dd.items()
+                }
+            )
+            disp.iterations = int(disp.iterations)
+            disp.method = str(disp.method.decode() if isinstance(disp.method, bytes) else disp.method)
+        return cls(
+            name=str(d["name"]),
+            s_base_mva=float(d["s_base_mva"]),
+            f0_hz=float(d["f0_hz"]),
+            description=str(d.get("description", "")),
+            dispatch=disp,
+            **kw,
+        )
+
+
+def _lookup(names: list[str], name, what: str) -> int:
+    if isinstance(name, int | np.integer) and not isinstance(name, bool):
+        if 0 <= int(name) < len(names):
+            return int(name)
+        raise InputError(f'{what} index {name} does not exist (have {len(names)})')
+    key = str(name)
+    try:
+        return names.index(key)
+    except ValueError:
+        shown = ", ".join(f'"{n}"' for n in names[:8]) + (" ..." if len(names) > 8 else "")
+        raise InputError(f'unknown {what} "{key}" (known: {shown})') from None
+
+
+def empty_tables():
+    """Empty element tables, for builders."""
+    e = np.zeros(0)
+    ei = np.zeros(0, dtype=np.int64)
+    ec = np.zeros(0, dtype=complex)
+    return dict(
+        shunts=Shunts([], ei, ec),
+        loads=Loads([], ei, ec),
+        sources=Sources([], ei, ec, ec),
+        branches=Branches([], ei, ei, e, e, e, e, e, [], np.zeros(0, bool)),
+    )
+
+
+class CaseBuilder:
+    """Incremental construction of a :class:`Case` by element names.
+
+    Used by the importers and the built-in cases.  Values are per unit on
+    the system base unless stated; see :class:`Case`.
+    """
+
+    def __init__(self, name: str, s_base_mva: float, f0_hz: float = 50.0, description: str = ""):
+        self.name = name
+        self.s_base_mva = float(s_base_mva)
+        self.f0_hz = float(f0_hz)
+        self.description = description
+        self._bus: dict[str, float] = {}
+        self._br: list[tuple] = []
+        self._sh: list[tuple] = []
+        self._ld: list[tuple] = []
+        self._src: list[tuple] = []
+        self._cv: list[tuple] = []
+
+    def _bi(self, bus, who: str) -> int:
+        key = str(bus)
+        if key not in self._bus:
+            raise InputError(f'{who}: bus "{key}" does not exist')
+        return list(self._bus).index(key)
+
+    def bus(self, name, vn_kv: float):
+        key = str(name)
+        if key in self._bus:
+            raise InputError(f'duplicate bus name "{key}"')
+        self._bus[key] = float(vn_kv)
+        return self
+
+    def line(self, name, f, t, r, x, b=0.0, tap=1.0, shift=0.0, kind="line", in_service=True):
+        self._br.append((str(name), f, t, float(r), float(x), float(b), float(tap), float(shift), kind,
+                         bool(in_service)))
+        return self
+
+    def shunt(self, name, bus, y: complex):
+        self._sh.append((str(name), bus, complex(y)))
+        return self
+
+    def load(self, name, bus, p: float, q: float):
+        self._ld.append((str(name), bus, complex(p, q)))
+        return self
+
+    def source(self, name, bus, v: complex = 1.0, z: complex = 0.0):
+        self._src.append((str(name), bus, complex(v), complex(z)))
+        return self
+
+    def converter(self, name, bus, s_mva, z, p=0.0, q=0.0, vm=1.0, mode="pq"):
+        self._cv.append((str(name), bus, float(s_mva), complex(z), float(p), float(q), float(vm),
+                         str(mode)))
+        return self
+
+    def build(self) -> Case:
+        bnames = list(self._bus)
+        # map bus references, keeping a clear error for unknown buses
+        lk = {n: i for i, n in enumerate(bnames)}
+
+        def bi(ref, who):
+            key = str(ref)
+            if key not in lk:
+                raise InputError(f'{who}: bus "{key}" does not exist')
+            return lk[key]
+
+        br = Branches(
+            names=[b[0] for b in self._br],
+            f=np.array([bi(b[1], f'branch "{b[0]}"') for b in self._br], dtype=np.int64),
+            t=np.array([bi(b[2], f'branch "{b[0]}"') for b in self._br], dtype=np.int64),
+            r=_arr([b[3] for b in self._br]),
+            x=_arr([b[4] for b in self._br]),
+            b=_arr([b[5] for b in self._br]),
+            tap=_arr([b[6] for b in self._br]),
+            shift=_arr([b[7] for b in self._br]),
+            kind=[b[8] for b in self._br],
+            in_service=np.array([b[9] for b in self._br], dtype=bool),
+        )
+        sh = Shunts([s[0] for s in self._sh],
+                    np.array([bi(s[1], f'shunt "{s[0]}"') for s in self._sh], dtype=np.int64),
+                    _arr([s[2] for s in self._sh], complex))
+        ld = Loads([s[0] for s in self._ld],
+                   np.array([bi(s[1], f'load "{s[0]}"') for s in self._ld], dtype=np.int64),
+                   _arr([s[2] for s in self._ld], complex))
+        src = Sources([s[0] for s in self._src],
+                      np.array([bi(s[1], f'source "{s[0]}"') for s in self._src], dtype=np.int64),
+                      _arr([s[2] for s in self._src], complex), _arr([s[3] for s in self._src], complex))
+        cv = Converters(
+            names=[c[0] for c in self._cv],
+            bus=np.array([bi(c[1], f'converter "{c[0]}"') for c in self._cv], dtype=np.int64),
+            s_mva=_arr([c[2] for c in self._cv]),
+            z=_arr([c[3] for c in self._cv], complex),
+            p=_arr([c[4] for c in self._cv]),
+            q=_arr([c[5] for c in self._cv]),
+            vm=_arr([c[6] for c in self._cv]),
+            mode=[c[7] for c in self._cv],
+        )
+        return Case(
+            name=self.name, s_base_mva=self.s_base_mva, f0_hz=self.f0_hz,
+            buses=Buses(bnames, _arr(list(self._bus.values()))),
+            branches=br, shunts=sh, loads=ld, sources=src, converters=cv,
+            description=self.description,
+        )

@@ -1,0 +1,84 @@
+"""Built-in cases: the modules in the repository's ``networks/`` folder.
+
+Each module defines ``NAME``, ``DESCRIPTION`` and ``build(**kwargs) -> Case``
+(dispatched), and optionally ``VARIANTS = {name: kwargs}`` to register more
+than one name.  Adding a case = adding a module there.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+from .case import Case
+from .errors import InputError
+
+NETWORKS_DIR = Path(__file__).resolve().parents[1] / "networks"
+
+
+def _modules():
+    mods = {}
+    if not NETWORKS_DIR.is_dir():
+        return mods
+    for path in sorted(NETWORKS_DIR.glob("*.py")):
+        if path.name.startswith("_"):
+            continue
+        modname = f"gridforming_networks.{path.stem}"
+        if modname in sys.modules:
+            mod = sys.modules[modname]
+        else:
+            spec = importlib.util.spec_from_file_location(modname, path)
+            mod = importlib.util.module_from_spec(spec)
+            sys.modules[modname] = mod
+            spec.loader.exec_module(mod)
+        if not hasattr(mod, "build") or not hasattr(mod, "NAME"):
+            continue
+        variants = getattr(mod, "VARIANTS", None) or {mod.NAME: {}}
+        for name, kw in variants.items():
+            mods[name] = (mod, kw)
+    return mods
+
+
+def list_cases() -> dict[str, str]:
+    """{case name: description} of the built-in cases."""
+    out = {}
+    for name, (mod, kw) in _modules().items():
+        desc = getattr(mod, "DESCRIPTION", "")
+        if kw:
+            desc = f"{desc} ({', '.join(f'{k}={v}' for k, v in kw.items())})"
+        out[name] = desc
+    return out
+
+
+def load_case(name: str, **kwargs) -> Case:
+    """A built-in case by name, dispatched (see :func:`list_cases`).
+
+    ``mesh`` takes ``n`` and ``seed``; the name may also be given as
+    ``mesh:N`` or ``mesh:N:SEED``.
+    """
+    parts = str(name).split(":")
+    base = parts[0]
+    mods = _modules()
+    if base not in mods:
+        raise InputError(f'unknown case "{name}" (built-in: {", ".join(sorted(mods))})')
+    mod, kw = mods[base]
+    kw = {**kw, **kwargs}
+    if len(parts) > 1:
+        try:
+            kw["n"] = int(parts[1])
+            if len(parts) > 2:
+                kw["seed"] = int(parts[2])
+        except ValueError:
+            raise InputError(f'case "{name}": expected {base}:N[:SEED] with integers') from None
+    case = mod.build(**kw)
+    if case.dispatch is None:
+        from .network.powerflow import dispatch
+
+        case = dispatch(case)
+    return case
+
+
+def mesh(n: int, seed: int = 0, **kwargs) -> Case:
+    """N converters on a random sparse meshed network (``networks/mesh.py``)."""
+    return load_case("mesh", n=n, seed=seed, **kwargs)

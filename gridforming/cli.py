@@ -1,0 +1,227 @@
+"""Command line: ``gridforming {demo,run,cases,show,plot} ...`` (``--help`` on each).
+
+Exit codes: 0 success, 1 simulation failed (partial run saved), 2 bad
+input or usage, 3 unreadable/foreign store or missing run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import __version__
+
+EXIT_OK, EXIT_SIM, EXIT_INPUT, EXIT_STORE = 0, 1, 2, 3
+
+
+def _value(text: str):
+    for conv in (int, float):
+        try:
+            return conv(text)
+        except ValueError:
+            pass
+    return text
+
+
+def _params(items: list[str]) -> tuple[dict, dict]:
+    """NAME=VALUE (all converters) or CONVERTER.NAME=VALUE (one converter)."""
+    from .errors import InputError
+
+    glob, per = {}, {}
+    for it in items or []:
+        key, eq, val = it.partition("=")
+        if not eq or not key:
+            raise InputError(f'--param "{it}": expected NAME=VALUE or CONVERTER.NAME=VALUE')
+        if "." in key:
+            conv, _, name = key.rpartition(".")
+            per.setdefault(conv, {})[name] = _value(val)
+        else:
+            glob[key] = _value(val)
+    return glob, per
+
+
+def _print_table(rows: list[dict]) -> None:
+    if not rows:
+        return
+    keys = list(rows[0])
+    width = {k: max(len(k), *(len(_fmt(r[k])) for r in rows)) for k in keys}
+    print("  ".join(k.ljust(width[k]) for k in keys))
+    for r in rows:
+        print("  ".join(_fmt(r[k]).ljust(width[k]) for k in keys))
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.5g}"
+    return str(v)
+
+
+def cmd_cases(args) -> int:
+    from .cases import list_cases
+
+    for name, desc in list_cases().items():
+        print(f"{name:<22} {desc}")
+    return EXIT_OK
+
+
+def cmd_run(args) -> int:
+    from .cases import load_case
+    from .events import parse_event
+    from .simulate import simulate
+
+    case = load_case(args.case)
+    glob, per = _params(args.param)
+    events = [parse_event(s) for s in args.event or []]
+    run = simulate(case, args.controller, glob, converter_params=per, t_end=args.t_end,
+                   events=events, solver=args.solver, rtol=args.rtol, atol=args.atol,
+                   dt_out=args.dt_out, out=args.out, run_id=args.run_id,
+                   progress=not args.quiet)
+    print(run.summary())
+    print(f"saved run {run.run_id} to {args.out}")
+    if args.plot_dir:
+        from .plotting import plot_run
+
+        for p in plot_run(run, args.plot_dir):
+            print(f"figure {p}")
+    return EXIT_OK
+
+
+def cmd_demo(args) -> int:
+    """The paper's dispatch steps on paper-smib (Section IV-B) + a load step on mesh(10)."""
+    from .cases import load_case
+    from .events import LoadChange, SetPoint
+    from .plotting import plot_run
+    from .simulate import simulate
+
+    out_dir = Path(args.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    h5 = out_dir / "runs.h5"
+    if h5.exists():
+        h5.unlink()
+    rows = []
+    case = load_case("paper-smib")
+    steps = [SetPoint(1.0, "vsc", p_mw=2.5, q_mvar=0.0), SetPoint(2.5, "vsc", p_mw=2.0, q_mvar=0.5)]
+    for ctrl, prm in (("ph-lvoc", {"alpha_kVMW": 0.04, "eta": 1.4, "k": 1.17}), ("dvoc", {})):
+        run = simulate(case, ctrl, prm, t_end=4.0, events=steps, rtol=1e-7, atol=1e-9,
+                       out=h5, run_id=f"paper-smib-{ctrl}-steps", progress=not args.quiet)
+        figs = plot_run(run, out_dir)
+        for r in run.summary_rows():
+            rows.append({"run": run.run_id, **r, "wall_s": run.wall_time_s})
+        print(f"figures: {', '.join(str(f) for f in figs)}")
+    mesh = load_case("mesh", n=10, seed=0)
+    for ctrl in ("ph-lvoc", "dvoc"):
+        run = simulate(mesh, ctrl, {}, t_end=2.0, events=[LoadChange(0.5, scale=1.2)], out=h5,
+                       run_id=f"mesh10-{ctrl}-loadstep", progress=not args.quiet)
+        plot_run(run, out_dir, per_converter=False)
+        r = run.summary_rows()
+        rows.append({"run": run.run_id, "converter": f"{len(r)} conv (min/max)",
+                     "v_end": min(x["v_end"] for x in r), "P_end": sum(x["P_end"] for x in r),
+                     "Q_end": sum(x["Q_end"] for x in r), "f_end_Hz": r[0]["f_end_Hz"],
+                     "v_min": min(x["v_min"] for x in r), "i_max": max(x["i_max"] for x in r),
+                     "df_max_Hz": max(x["df_max_Hz"] for x in r), "wall_s": run.wall_time_s})
+    print()
+    _print_table(rows)
+    print(f"\nruns stored in {h5}; figures in {out_dir}/")
+    return EXIT_OK
+
+
+def cmd_show(args) -> int:
+    from .store import list_runs, open_run
+
+    runs = list_runs(args.file)
+    _print_table(runs)
+    if args.run_id:
+        print()
+        print(open_run(args.file, args.run_id).summary())
+    return EXIT_OK
+
+
+def cmd_plot(args) -> int:
+    from .plotting import plot_run
+    from .store import list_runs, open_run
+
+    ids = [args.run_id] if args.run_id else [r["run_id"] for r in list_runs(args.file)
+                                             if r.get("complete", True)]
+    out = args.out_dir or str(Path(args.file).with_suffix("")) + "_figures"
+    for rid in ids:
+        for p in plot_run(open_run(args.file, rid), out):
+            print(p)
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .controllers import CONTROLLERS
+    from .solvers import SOLVERS
+
+    p = argparse.ArgumentParser(prog="gridforming", description=__doc__.splitlines()[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog="exit codes: 0 ok, 1 simulation failed, 2 bad input, "
+                                       "3 store error")
+    p.add_argument("--version", action="version", version=f"gridforming {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    d = sub.add_parser("demo", help="run the default job: paper-smib dispatch steps + mesh(10)",
+                       description=cmd_demo.__doc__)
+    d.add_argument("--out-dir", default="data/results/demo", help="output folder (default: %(default)s)")
+    d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.set_defaults(func=cmd_demo)
+
+    r = sub.add_parser("run", help="simulate a case", description="Simulate CASE and store the run.",
+                       epilog="event SPEC: KIND@T[:key=value,...], e.g. setpoint@1:converter=vsc,"
+                              "p_mw=2.5,q_mvar=0  sag@0.5:residual=0.2,duration=0.2  phase@0.5:deg=15"
+                              "  freq@1:df=0.1  load@1:scale=1.2  trip@1:branch=NAME,reclose_after=0.2"
+                              "  fault@1:bus=NAME,x=1e-3,duration=0.15  convtrip@1:converter=NAME")
+    r.add_argument("case", help="built-in case name (see `gridforming cases`; mesh:N[:SEED])")
+    r.add_argument("--controller", choices=sorted(CONTROLLERS), default="ph-lvoc")
+    r.add_argument("--param", action="append", metavar="NAME=VALUE",
+                   help="controller parameter for all converters, or CONVERTER.NAME=VALUE")
+    r.add_argument("--event", action="append", metavar="SPEC", help="an event (repeatable)")
+    r.add_argument("--t-end", type=float, required=True, help="simulated time in s")
+    r.add_argument("--out", required=True, help="HDF5 file to append the run to")
+    r.add_argument("--run-id", default=None)
+    r.add_argument("--solver", choices=SOLVERS, default="dopri5")
+    r.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (default %(default)s)")
+    r.add_argument("--atol", type=float, default=1e-8, help="absolute tolerance (default %(default)s)")
+    r.add_argument("--dt-out", type=float, default=None, help="output sampling in s (default 1 ms)")
+    r.add_argument("--plot-dir", default=None, help="also write PNG figures here")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=cmd_run)
+
+    c = sub.add_parser("cases", help="list built-in cases", description="List the built-in cases.")
+    c.set_defaults(func=cmd_cases)
+
+    s = sub.add_parser("show", help="list the runs in a file", description="List runs in FILE.h5.")
+    s.add_argument("file")
+    s.add_argument("--run-id", default=None, help="also print this run's summary")
+    s.set_defaults(func=cmd_show)
+
+    pl = sub.add_parser("plot", help="PNG figures of stored runs",
+                        description="Write |v|, P, Q, f figures per converter for runs in FILE.h5.")
+    pl.add_argument("file")
+    pl.add_argument("--run-id", default=None)
+    pl.add_argument("--out-dir", default=None, help="default: FILE_figures/")
+    pl.set_defaults(func=cmd_plot)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .errors import InputError, PowerFlowError, SimulationError, StoreError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except SimulationError as exc:
+        print(f"gridforming: simulation failed: {exc}", file=sys.stderr)
+        return EXIT_SIM
+    except (InputError, PowerFlowError) as exc:
+        print(f"gridforming: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except StoreError as exc:
+        print(f"gridforming: store error: {exc}", file=sys.stderr)
+        return EXIT_STORE
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

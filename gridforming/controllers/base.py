@@ -1,0 +1,81 @@
+"""Controller contract.
+
+A controller is one module that defines
+
+* ``NAME`` (the registry key, e.g. ``"ph-lvoc"``) and a docstring citing
+  the equations it implements;
+* ``PARAMS``: a tuple of :class:`Param` (name, unit, default, meaning,
+  validation).  Numeric parameters become the columns of a float64
+  parameter row per converter, so a sweep changes runtime arrays and never
+  recompiles;
+* ``STATES`` / ``STATE_UNITS``: state names (the ``ideal`` fidelity has the
+  converter voltage ``v_d``, ``v_q`` as its two states);
+* ``NEEDS_ADJOINT``: whether its right-hand side needs the network gradient
+  ``w`` (see below);
+* ``setup(case, k, values) -> row``: turn user values (already merged with
+  defaults and dispatch set-points) into the parameter row, validating;
+* compiled group kernels (``numba.njit(cache=True)``) over the converters
+  ``idx`` with state offsets ``off``:
+
+  - ``rhs(x, dx, idx, off, v, i, w, P)``: write dx for those converters;
+  - ``cotangent(x, idx, off, v, i, P, g)``: only if ``NEEDS_ADJOINT``;
+  - ``jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi)``: the 2x2 blocks
+    dF/dv|_(i,w), dF/di, dF/dw, dg/dv, dg/di;
+  - ``energy(v, i, w, P, out)``: the controller's storage function per
+    converter (NaN if it has none).
+
+The port seen by the assembler is (v, i): v the converter voltage (a
+complex number from the states at ``off``) and i the current leaving it,
+in pu on the converter's rating.  A controller with ``NEEDS_ADJOINT``
+returns a cotangent g_k (a gradient with respect to its own port current)
+and receives w = T^T g with T = d i / d v the Kron-reduced network map:
+the gradient through the network of sum_k of its scalar function.  This is
+how the centralized `network` gradient mode of PH Logistic-VOC is built
+without the assembler knowing about Hamiltonians.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..errors import InputError
+
+
+@dataclass(frozen=True)
+class Param:
+    """A declared controller parameter."""
+
+    name: str
+    unit: str
+    default: float | str | None
+    doc: str
+    check: str = "finite"  # "finite", ">0", ">=0", or "a|b|c" choices
+
+    def validate(self, conv_name: str, value):
+        if "|" in self.check:
+            choices = self.check.split("|")
+            if value not in choices:
+                raise InputError(
+                    f'converter "{conv_name}": {self.name} must be one of {choices}, got {value!r}'
+                )
+            return value
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            raise InputError(
+                f'converter "{conv_name}": {self.name} must be a number, got {value!r}'
+            ) from None
+        if not math.isfinite(x):
+            raise InputError(f'converter "{conv_name}": {self.name} must be finite, got {x}')
+        if self.check == ">0" and not x > 0:
+            raise InputError(f'converter "{conv_name}": {self.name} must be > 0, got {x}')
+        if self.check == ">=0" and not x >= 0:
+            raise InputError(f'converter "{conv_name}": {self.name} must be >= 0, got {x}')
+        return x
+
+
+def param_table(params: tuple[Param, ...]) -> str:
+    """A text table of declared parameters (for --help and docs)."""
+    rows = [f"  {p.name:<12} [{p.unit}] default {p.default!s:<10} {p.doc}" for p in params]
+    return "\n".join(rows)

@@ -1,0 +1,140 @@
+"""dVOC baseline: dispatchable virtual oscillator control.
+
+Paper Section II-A, eq. (3), and its reference [2] (Colombino et al., IEEE
+TAC 2019), in the frame rotating at w0 (MODEL.md 3.2):
+
+    dv/dt = eta (K v - R(kappa) i) + alpha_d Phi(v) v,
+    K = (1 / v*^2) R(kappa) [[p*, q*], [-q*, p*]],
+
+i.e. in complex form dv/dt = eta e^{j kappa} ((p* - j q*) v / v*^2 - i)
++ alpha_d Phi(|v|) v.  Phi is ``quadratic`` (v*^2 - |v|^2) / v*^2 as in [2]
+or ``linear`` (v* - |v|) / v* as in eq. (2).  With consistent set-points
+(the dispatch) K v = R(kappa) i exactly, so the dispatch is an equilibrium
+for any eta, alpha_d > 0.  kappa = atan(x/r) of the lines (pi/2 for
+inductive networks; the default is taken from the converter's coupling
+impedance when not given).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from .base import Param
+
+NAME = "dvoc"
+STATES = ("v_d", "v_q")
+STATE_UNITS = ("pu", "pu")
+NEEDS_ADJOINT_MODES = ()
+HAS_ENERGY = False
+
+PARAMS = (
+    Param("eta", "1/s", 1.4, "synchronization gain eta_d", ">0"),
+    Param("alpha_d", "1/s", 5.0, "amplitude-regulation gain alpha_d", ">0"),
+    Param("P_ref", "pu (converter rating)", None, "p* (default: dispatch)"),
+    Param("Q_ref", "pu (converter rating)", None, "q* (default: dispatch)"),
+    Param("v_ref", "pu", None, "v* (default: dispatch |v|)", ">0"),
+    Param("kappa", "rad", None, "network impedance angle atan(x/r) (default: angle of z_c)"),
+    Param("phi", "-", "quadratic", "amplitude regulation Phi", "quadratic|linear"),
+)
+
+C_ETA, C_AD, C_P, C_Q, C_V, C_KAPPA, C_PHI = range(7)
+NCOL = 7
+
+
+def setup(case, k: int, values: dict, dispatch_pq: complex, dispatch_v: complex) -> np.ndarray:
+    name = case.converters.names[k]
+    vals = {}
+    for p in PARAMS:
+        val = values.get(p.name, p.default)
+        vals[p.name] = None if val is None else p.validate(name, val)
+    row = np.zeros(NCOL)
+    row[C_ETA] = vals["eta"]
+    row[C_AD] = vals["alpha_d"]
+    row[C_P] = dispatch_pq.real if vals["P_ref"] is None else vals["P_ref"]
+    row[C_Q] = dispatch_pq.imag if vals["Q_ref"] is None else vals["Q_ref"]
+    row[C_V] = abs(dispatch_v) if vals["v_ref"] is None else vals["v_ref"]
+    row[C_KAPPA] = np.angle(case.converters.z[k]) if vals["kappa"] is None else vals["kappa"]
+    row[C_PHI] = 0.0 if vals["phi"] == "quadratic" else 1.0
+    return row
+
+
+def needs_adjoint(row: np.ndarray) -> bool:
+    return False
+
+
+@nb.njit(cache=True, nogil=True)
+def rhs(x, dx, idx, off, v, i, w, P):
+    for n in range(len(idx)):
+        kk = idx[n]
+        o = off[kk]
+        row = P[kk]
+        vk = v[kk]
+        vs = row[4]
+        rot = np.cos(row[5]) + 1j * np.sin(row[5])
+        f = row[0] * rot * ((row[2] - 1j * row[3]) * vk / (vs * vs) - i[kk])
+        rho = abs(vk)
+        if row[6] == 0.0:
+            phi = (vs * vs - rho * rho) / (vs * vs)
+        else:
+            phi = (vs - rho) / vs
+        f += row[1] * phi * vk
+        dx[o] = f.real
+        dx[o + 1] = f.imag
+
+
+@nb.njit(cache=True, nogil=True)
+def cotangent(x, idx, off, v, i, P, gout):
+    for n in range(len(idx)):
+        gout[idx[n]] = 0j
+
+
+@nb.njit(cache=True, nogil=True)
+def jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi):
+    for n in range(len(idx)):
+        kk = idx[n]
+        row = P[kk]
+        vs = row[4]
+        c = row[0] * (np.cos(row[5]) + 1j * np.sin(row[5])) * (row[2] - 1j * row[3]) / (vs * vs)
+        e = row[0] * (np.cos(row[5]) + 1j * np.sin(row[5]))
+        vx = v[kk].real
+        vy = v[kk].imag
+        rho = np.sqrt(vx * vx + vy * vy)
+        if row[6] == 0.0:
+            phi = (vs * vs - rho * rho) / (vs * vs)
+            dpx = -2 * vx / (vs * vs)
+            dpy = -2 * vy / (vs * vs)
+        else:
+            phi = (vs - rho) / vs
+            dpx = -vx / (rho * vs)
+            dpy = -vy / (rho * vs)
+        ad = row[1]
+        Fv[kk, 0, 0] = c.real + ad * (phi + vx * dpx)
+        Fv[kk, 0, 1] = -c.imag + ad * vx * dpy
+        Fv[kk, 1, 0] = c.imag + ad * vy * dpx
+        Fv[kk, 1, 1] = c.real + ad * (phi + vy * dpy)
+        Fi[kk, 0, 0] = -e.real
+        Fi[kk, 0, 1] = e.imag
+        Fi[kk, 1, 0] = -e.imag
+        Fi[kk, 1, 1] = -e.real
+        Fw[kk] = 0.0
+        Gv[kk] = 0.0
+        Gi[kk] = 0.0
+
+
+@nb.njit(cache=True, nogil=True)
+def energy(idx, v, i, P, out):
+    for n in range(len(idx)):
+        out[idx[n]] = np.nan
+
+
+def setpoint(row: np.ndarray, *, P=None, Q=None, V=None, u: complex = 0j) -> np.ndarray:
+    """New parameter row after a set-point change: p*, q*, v* (MODEL.md 5)."""
+    r = row.copy()
+    if P is not None:
+        r[C_P] = P
+    if Q is not None:
+        r[C_Q] = Q
+    if V is not None:
+        r[C_V] = V
+    return r

@@ -1,0 +1,360 @@
+"""PH Logistic-VOC: port-Hamiltonian Logistic-type virtual oscillator.
+
+The paper, Section III (MODEL.md 3.1).  Shaped Hamiltonian, eq. (13):
+
+    H = 1/2 rho~^2 + alpha/2 P~^2 + alpha/2 Q~^2,
+    rho~ = |v| - rho_ref,  P~ = P - P_ref,  Q~ = Q - Q_ref,
+
+and the radially gain-matched closed loop, eqs. (24)-(25):
+
+    dv/dt = -(eta I + (k |v| / rho_ref) vhat vhat^T) grad H(v).
+
+Gradient modes:
+
+* ``local`` (default, decentralized): P + jQ = v conj((v - u) / z_m) with
+  u = v - z_m i the voltage measured behind the model impedance z_m
+  (default z_m = z_c, so u is the PCC voltage); u is held fixed when
+  differentiating.  For z_m = jX this is eq. (5) with v_g -> u, and
+  grad P, grad Q are eq. (15); the Hessian is eq. (21) generalized to a
+  lossy z_m = 1/(g + jb): grad^2 P = 2g I, grad^2 Q = -2b I.
+* ``network`` (centralized reference): P = v^T i, Q = v^T J i, the true
+  functions of all converter voltages through the algebraic network; the
+  gradient of H_net = sum_k H_k is formed with the network adjoint (port
+  cotangent g_k = dH_k/di_k), so H_net never increases (eq. 27 for the
+  network).
+
+Units: per unit on the converter rating; time in s, so eta and k are in
+1/s.  ``alpha`` is in pu; ``alpha_kVMW`` gives it in the paper's (kV, MW)
+units, converted with alpha_pu = alpha_kVMW * S_rated^2 / V_base^2
+(MODEL.md 1; the paper's alpha_cr = 0.0537 is about 4.06 pu).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from ..errors import InputError
+from .base import Param
+
+NAME = "ph-lvoc"
+STATES = ("v_d", "v_q")
+STATE_UNITS = ("pu", "pu")
+NEEDS_ADJOINT_MODES = ("network",)
+HAS_ENERGY = True
+
+PARAMS = (
+    Param("eta", "1/s", 1.4, "gradient dissipation gain (Table II)", ">0"),
+    Param("k", "1/s", 1.17, "radial dissipation gain (Table II)", ">0"),
+    Param("alpha", "pu (converter rating)", 3.0, "power-error weight of eq. (13)", ">0"),
+    Param("alpha_kVMW", "1/MW^2 * kV^2 (paper units)", None,
+          "alpha in the paper's (kV, MW) units; overrides alpha", ">0"),
+    Param("P_ref", "pu (converter rating)", None, "active-power set-point (default: dispatch)"),
+    Param("Q_ref", "pu (converter rating)", None, "reactive-power set-point (default: dispatch)"),
+    Param("rho_ref", "pu", None, "voltage-magnitude reference rho_h* (default: dispatch |v|)", ">0"),
+    Param("zm_r", "pu (converter rating)", None, "model resistance of z_m (default: r_c)", ">=0"),
+    Param("zm_x", "pu (converter rating)", None, "model reactance of z_m (default: x_c)", ">=0"),
+    Param("gradient", "-", "local", "gradient mode", "local|network"),
+)
+
+# columns of the runtime parameter row
+C_ETA, C_K, C_ALPHA, C_P, C_Q, C_RHO, C_ZR, C_ZX, C_MODE = range(9)
+NCOL = 9
+
+
+def setup(case, k: int, values: dict, dispatch_pq: complex, dispatch_v: complex) -> np.ndarray:
+    """Parameter row of converter ``k`` (validated)."""
+    name = case.converters.names[k]
+    vals = {}
+    for p in PARAMS:
+        val = values.get(p.name, p.default)
+        vals[p.name] = None if val is None else p.validate(name, val)
+    zc = case.converters.z[k]
+    row = np.zeros(NCOL)
+    row[C_ETA] = vals["eta"]
+    row[C_K] = vals["k"]
+    if vals["alpha_kVMW"] is not None:
+        s = case.converters.s_mva[k]
+        vb = case.buses.vn_kv[case.converters.bus[k]]
+        row[C_ALPHA] = vals["alpha_kVMW"] * s**2 / vb**2
+    else:
+        row[C_ALPHA] = vals["alpha"]
+    row[C_P] = dispatch_pq.real if vals["P_ref"] is None else vals["P_ref"]
+    row[C_Q] = dispatch_pq.imag if vals["Q_ref"] is None else vals["Q_ref"]
+    row[C_RHO] = abs(dispatch_v) if vals["rho_ref"] is None else vals["rho_ref"]
+    row[C_ZR] = zc.real if vals["zm_r"] is None else vals["zm_r"]
+    row[C_ZX] = zc.imag if vals["zm_x"] is None else vals["zm_x"]
+    if row[C_ZR] == 0 and row[C_ZX] == 0:
+        raise InputError(f'converter "{name}": model impedance z_m must be nonzero, got 0')
+    row[C_MODE] = 0.0 if vals["gradient"] == "local" else 1.0
+    return row
+
+
+def needs_adjoint(row: np.ndarray) -> bool:
+    return bool(row[C_MODE] == 1.0)
+
+
+def alpha_units(row: np.ndarray, s_mva: float, vb_kv: float) -> dict:
+    """alpha in pu and in the paper's (kV, MW) units."""
+    return {"alpha_pu": row[C_ALPHA], "alpha_kVMW": row[C_ALPHA] * vb_kv**2 / s_mva**2}
+
+
+# ---------------------------------------------------------------------------
+# compiled kernels
+# ---------------------------------------------------------------------------
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _local_pq(vx, vy, ix, iy, zr, zx):
+    """Local model: P, Q, grad P, grad Q (w.r.t. v, u fixed), u, (g, b) of y_m."""
+    ux = vx - (zr * ix - zx * iy)
+    uy = vy - (zr * iy + zx * ix)
+    den = zr * zr + zx * zx
+    g = zr / den
+    b = -zx / den
+    r2 = vx * vx + vy * vy
+    a = vx * ux + vy * uy
+    c = vy * ux - vx * uy
+    P = g * (r2 - a) - b * c
+    Q = -b * (r2 - a) - g * c
+    # J u = (-uy, ux)
+    gPx = g * (2 * vx - ux) + b * uy
+    gPy = g * (2 * vy - uy) - b * ux
+    gQx = -b * (2 * vx - ux) + g * uy
+    gQy = -b * (2 * vy - uy) - g * ux
+    return P, Q, gPx, gPy, gQx, gQy, ux, uy, g, b
+
+
+@nb.njit(cache=True, nogil=True)
+def rhs(x, dx, idx, off, v, i, w, P):
+    for n in range(len(idx)):
+        kk = idx[n]
+        o = off[kk]
+        vx = v[kk].real
+        vy = v[kk].imag
+        ix = i[kk].real
+        iy = i[kk].imag
+        row = P[kk]
+        eta = row[0]
+        kr = row[1]
+        al = row[2]
+        rr = row[5]
+        rho = np.sqrt(vx * vx + vy * vy)
+        rt = rho - rr
+        if row[8] == 0.0:
+            Pv, Qv, gPx, gPy, gQx, gQy, ux, uy, g, b = _local_pq(vx, vy, ix, iy, row[6], row[7])
+            Pt = Pv - row[3]
+            Qt = Qv - row[4]
+            gx = rt * vx / rho + al * (Pt * gPx + Qt * gQx)
+            gy = rt * vy / rho + al * (Pt * gPy + Qt * gQy)
+        else:
+            Pv = vx * ix + vy * iy
+            Qv = vy * ix - vx * iy
+            Pt = Pv - row[3]
+            Qt = Qv - row[4]
+            # a = rho~ vhat + al Pt i + al Qt J i ; J i = (-iy, ix); plus network term w
+            gx = rt * vx / rho + al * (Pt * ix - Qt * iy) + w[kk].real
+            gy = rt * vy / rho + al * (Pt * iy + Qt * ix) + w[kk].imag
+        vg = vx * gx + vy * gy
+        c = kr / (rr * rho)
+        dx[o] = -eta * gx - c * vx * vg
+        dx[o + 1] = -eta * gy - c * vy * vg
+
+
+@nb.njit(cache=True, nogil=True)
+def cotangent(x, idx, off, v, i, P, gout):
+    """g_k = dH_k/di_k|_v for the network mode: al Pt v - al Qt J v."""
+    for n in range(len(idx)):
+        kk = idx[n]
+        row = P[kk]
+        if row[8] == 0.0:
+            gout[kk] = 0j
+            continue
+        vx = v[kk].real
+        vy = v[kk].imag
+        ix = i[kk].real
+        iy = i[kk].imag
+        al = row[2]
+        Pt = vx * ix + vy * iy - row[3]
+        Qt = vy * ix - vx * iy - row[4]
+        # J v = (-vy, vx)
+        gout[kk] = al * (Pt * vx + Qt * vy) + 1j * al * (Pt * vy - Qt * vx)
+
+
+@nb.njit(cache=True, nogil=True)
+def _outer(ax, ay, bx, by, M, s):
+    M[0, 0] += s * ax * bx
+    M[0, 1] += s * ax * by
+    M[1, 0] += s * ay * bx
+    M[1, 1] += s * ay * by
+
+
+@nb.njit(cache=True, nogil=True)
+def jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi):
+    Hvv = np.zeros((2, 2))
+    Hvu = np.zeros((2, 2))
+    R = np.zeros((2, 2))
+    D = np.zeros((2, 2))
+    for n in range(len(idx)):
+        kk = idx[n]
+        vx = v[kk].real
+        vy = v[kk].imag
+        ix = i[kk].real
+        iy = i[kk].imag
+        row = P[kk]
+        eta = row[0]
+        kr = row[1]
+        al = row[2]
+        rr = row[5]
+        rho = np.sqrt(vx * vx + vy * vy)
+        rt = rho - rr
+        hx = vx / rho
+        hy = vy / rho
+        Hvv[:, :] = 0.0
+        Hvu[:, :] = 0.0
+        # amplitude Hessian, eq. (20)
+        Hvv[0, 0] = 1.0 - rr / rho
+        Hvv[1, 1] = 1.0 - rr / rho
+        _outer(hx, hy, hx, hy, Hvv, rr / rho)
+        if row[8] == 0.0:
+            zr = row[6]
+            zx = row[7]
+            Pv, Qv, gPx, gPy, gQx, gQy, ux, uy, g, b = _local_pq(vx, vy, ix, iy, zr, zx)
+            Pt = Pv - row[3]
+            Qt = Qv - row[4]
+            gx = rt * hx + al * (Pt * gPx + Qt * gQx)
+            gy = rt * hy + al * (Pt * gPy + Qt * gQy)
+            # eq. (21) for a lossy z_m
+            _outer(gPx, gPy, gPx, gPy, Hvv, al)
+            _outer(gQx, gQy, gQx, gQy, Hvv, al)
+            Hvv[0, 0] += al * (2 * g * Pt - 2 * b * Qt)
+            Hvv[1, 1] += al * (2 * g * Pt - 2 * b * Qt)
+            # mixed v-u second derivatives
+            uPx = -g * vx - b * vy  # grad_u P = -g v + b J v, J v = (-vy, vx)
+            uPy = -g * vy + b * vx
+            uQx = b * vx - g * vy  # grad_u Q = b v + g J v
+            uQy = b * vy + g * vx
+            _outer(gPx, gPy, uPx, uPy, Hvu, al)
+            _outer(gQx, gQy, uQx, uQy, Hvu, al)
+            # Pt (-g I - b J) + Qt (b I - g J), J = [[0,-1],[1,0]]
+            Hvu[0, 0] += al * (-g * Pt + b * Qt)
+            Hvu[1, 1] += al * (-g * Pt + b * Qt)
+            Hvu[0, 1] += al * (b * Pt + g * Qt)
+            Hvu[1, 0] += al * (-b * Pt - g * Qt)
+        else:
+            Pt = vx * ix + vy * iy - row[3]
+            Qt = vy * ix - vx * iy - row[4]
+            jix = -iy
+            jiy = ix
+            jvx = -vy
+            jvy = vx
+            gx = rt * hx + al * (Pt * ix + Qt * jix) + w[kk].real
+            gy = rt * hy + al * (Pt * iy + Qt * jiy) + w[kk].imag
+            # A_v = d a/dv ; Hvu here holds A_i = d a/di
+            _outer(ix, iy, ix, iy, Hvv, al)
+            _outer(jix, jiy, jix, jiy, Hvv, al)
+            # d(al Pt i)/di = al (i v^T + Pt I); d(al Qt J i)/di = al (J i (-J v)^T + Qt J)
+            _outer(ix, iy, vx, vy, Hvu, al)
+            Hvu[0, 0] += al * Pt
+            Hvu[1, 1] += al * Pt
+            _outer(jix, jiy, -jvx, -jvy, Hvu, al)
+            Hvu[0, 1] += -al * Qt
+            Hvu[1, 0] += al * Qt
+        # R and the derivative of R(v) grad for fixed grad
+        c = kr / (rr * rho)
+        R[0, 0] = eta + c * vx * vx
+        R[0, 1] = c * vx * vy
+        R[1, 0] = c * vy * vx
+        R[1, 1] = eta + c * vy * vy
+        vg = vx * gx + vy * gy
+        cc = kr / rr
+        D[0, 0] = cc * (vg / rho + vx * gx / rho - vg * vx * vx / rho**3)
+        D[0, 1] = cc * (vx * gy / rho - vg * vx * vy / rho**3)
+        D[1, 0] = cc * (vy * gx / rho - vg * vy * vx / rho**3)
+        D[1, 1] = cc * (vg / rho + vy * gy / rho - vg * vy * vy / rho**3)
+        if row[8] == 0.0:
+            # u = v - Zm i: dF/dv|_i = -R (Hvv + Hvu) - D ; dF/di = R Hvu Zm
+            S = Hvv + Hvu
+            Fv[kk] = -(R @ S) - D
+            zr = row[6]
+            zx = row[7]
+            Zm = np.array([[zr, -zx], [zx, zr]])
+            Fi[kk] = (R @ Hvu) @ Zm
+            Fw[kk] = 0.0
+            Gv[kk] = 0.0
+            Gi[kk] = 0.0
+        else:
+            Fv[kk] = -(R @ Hvv) - D
+            Fi[kk] = -(R @ Hvu)
+            Fw[kk] = -R
+            al = row[2]
+            # g = al Pt v - al Qt J v
+            jix = -iy
+            jiy = ix
+            jvx = -vy
+            jvy = vx
+            G = np.zeros((2, 2))
+            # dg/dv = al (v i^T + Pt I) - al (J v (J i)^T + Qt J)
+            _outer(vx, vy, ix, iy, G, al)
+            G[0, 0] += al * Pt
+            G[1, 1] += al * Pt
+            _outer(jvx, jvy, jix, jiy, G, -al)
+            G[0, 1] += al * Qt
+            G[1, 0] += -al * Qt
+            Gv[kk] = G
+            H = np.zeros((2, 2))
+            _outer(vx, vy, vx, vy, H, al)
+            _outer(jvx, jvy, jvx, jvy, H, al)
+            Gi[kk] = H
+
+
+@nb.njit(cache=True, nogil=True)
+def energy(idx, v, i, P, out):
+    """H_k of eq. (13) with the converter's own P, Q model (local or true)."""
+    for n in range(len(idx)):
+        kk = idx[n]
+        row = P[kk]
+        vx = v[kk].real
+        vy = v[kk].imag
+        ix = i[kk].real
+        iy = i[kk].imag
+        rho = np.sqrt(vx * vx + vy * vy)
+        if row[8] == 0.0:
+            Pv, Qv, gPx, gPy, gQx, gQy, ux, uy, g, b = _local_pq(vx, vy, ix, iy, row[6], row[7])
+        else:
+            Pv = vx * ix + vy * iy
+            Qv = vy * ix - vx * iy
+        out[kk] = 0.5 * (rho - row[5]) ** 2 + 0.5 * row[2] * ((Pv - row[3]) ** 2 + (Qv - row[4]) ** 2)
+
+
+def local_rho_ref(p: float, q: float, u: complex, zm: complex) -> float:
+    """|v| of the high-voltage solution of v conj((v - u)/z_m) = p + jq (converter pu).
+
+    With c = S conj(z_m) and R = |v|^2:  R^2 - (2 Re c + |u|^2) R + |c|^2 = 0
+    (for z_m = jX this is the power-flow quadratic behind eq. 5).  Returns
+    NaN when no operating point exists (negative discriminant).
+    """
+    c = complex(p, q) * np.conj(zm)
+    bq = 2 * c.real + abs(u) ** 2
+    disc = bq * bq - 4 * abs(c) ** 2
+    if disc < 0:
+        return float("nan")
+    return float(np.sqrt(0.5 * (bq + np.sqrt(disc))))
+
+
+def setpoint(row: np.ndarray, *, P=None, Q=None, V=None, u: complex = 0j) -> np.ndarray:
+    """New parameter row after a set-point change (MODEL.md 5).
+
+    ``V`` sets rho_ref directly; otherwise a change of P or Q sets rho_ref to
+    the high-voltage solution of the local model at the measured u.
+    """
+    r = row.copy()
+    if P is not None:
+        r[C_P] = P
+    if Q is not None:
+        r[C_Q] = Q
+    if V is not None:
+        r[C_RHO] = V
+    elif P is not None or Q is not None:
+        r[C_RHO] = local_rho_ref(r[C_P], r[C_Q], u, complex(r[C_ZR], r[C_ZX]))
+    return r

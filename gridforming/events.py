@@ -1,0 +1,402 @@
+"""Events (MODEL.md 5): data records applied at a time; integration restarts at each.
+
+Each event is a frozen dataclass with ``t`` (s) and element names.  The
+simulation driver calls :meth:`Event.expand` (a sag with a duration becomes
+two primitive changes) and :meth:`Event.apply` on an :class:`EventContext`.
+Units: set-points in pu on the converter rating (or ``p_mw``/``q_mvar``),
+grid magnitudes in pu of the source's pre-event voltage, angles in degrees,
+fault impedances in pu on the system base.
+
+Text form (CLI ``--event``): ``KIND@T[:key=value,...]``, e.g.
+``setpoint@1.0:converter=vsc,P=0.4167,Q=0``, ``sag@0.5:residual=0.2,duration=0.2``,
+``phase@0.5:deg=15``, ``freq@1:df=0.2``, ``load@1:load=L3,scale=1.2``,
+``trip@1:branch=l7``, ``reclose@1.2:branch=l7``,
+``fault@1:bus=5,r=0,x=0.001,duration=0.15``, ``convtrip@2:converter=c3``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from .errors import InputError
+
+
+class EventContext:
+    """What an event may change: network state and controller parameter rows.
+
+    ``refactor`` is set when the network topology/admittances changed.
+    """
+
+    def __init__(self, system, x: np.ndarray, t: float):
+        self.system = system
+        self.case = system.case
+        self.x = x
+        self.t = t
+        self.net_state = system.net_state.copy()
+        self.P = system.P.copy()
+        self.refactor = False
+
+    def _src(self, source):
+        if len(self.case.sources) == 0:
+            raise InputError(f"event at t = {self.t:g} s: the case has no grid source")
+        return 0 if source is None else self.case.source_index(source)
+
+
+@dataclass(frozen=True)
+class Event:
+    t: float
+
+    kind = "event"
+
+    def expand(self) -> list:
+        return [self]
+
+    def apply(self, ctx: EventContext) -> None:
+        raise NotImplementedError
+
+    def check(self, case) -> None:
+        """Validate element names against the case (raises InputError)."""
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, **asdict(self)}
+
+    def describe(self) -> str:
+        body = ", ".join(f"{f.name}={getattr(self, f.name)}" for f in fields(self)
+                         if f.name != "t" and getattr(self, f.name) is not None)
+        return f"{self.kind}@{self.t:g}s {body}"
+
+
+@dataclass(frozen=True)
+class SetPoint(Event):
+    """Set-point change of one converter (all converters if ``converter`` is None).
+
+    P, Q in pu on the converter rating (or p_mw, q_mvar); V the new voltage
+    reference (for PH-LVOC rho_ref; if omitted after a P/Q change, the
+    controller computes its new high-voltage rho_ref from its local model).
+    """
+
+    converter: str | None = None
+    P: float | None = None
+    Q: float | None = None
+    V: float | None = None
+    p_mw: float | None = None
+    q_mvar: float | None = None
+    kind = "setpoint"
+
+    def check(self, case):
+        if self.converter is not None:
+            case.converter_index(self.converter)
+        for nm in ("P", "Q", "V", "p_mw", "q_mvar"):
+            val = getattr(self, nm)
+            if val is not None and not np.isfinite(val):
+                raise InputError(f'setpoint event at t = {self.t:g} s: {nm} must be finite, got {val}')
+        if self.V is not None and self.V <= 0:
+            raise InputError(f"setpoint event at t = {self.t:g} s: V must be > 0, got {self.V}")
+
+    def apply(self, ctx):
+        sys_ = ctx.system
+        cv = ctx.case.converters
+        ks = range(ctx.case.n_conv) if self.converter is None else [ctx.case.converter_index(
+            self.converter)]
+        v, i, _, _ = sys_.ports(ctx.t, ctx.x)
+        for k in ks:
+            P = self.P if self.p_mw is None else self.p_mw / cv.s_mva[k]
+            Q = self.Q if self.q_mvar is None else self.q_mvar / cv.s_mva[k]
+            mod = sys_.modules[k]
+            zm = complex(ctx.P[k, 6], ctx.P[k, 7]) if mod.NAME == "ph-lvoc" else cv.z[k]
+            u = v[k] - zm * i[k]
+            row = mod.setpoint(ctx.P[k, : mod.NCOL], P=P, Q=Q, V=self.V, u=u)
+            if not np.all(np.isfinite(row)):
+                raise InputError(
+                    f'converter "{cv.names[k]}": no operating point satisfies the set-point '
+                    f"P={P}, Q={Q} pu at t = {self.t:g} s (measured |u| = {abs(u):.4f} pu)")
+            ctx.P[k, : mod.NCOL] = row
+
+
+@dataclass(frozen=True)
+class SourceMagnitude(Event):
+    """Set a grid source's magnitude factor (1 = its dispatch voltage)."""
+
+    mag: float = 1.0
+    source: str | None = None
+    kind = "source_magnitude"
+
+    def check(self, case):
+        if len(case.sources) == 0:
+            raise InputError(f"{self.kind} event at t = {self.t:g} s: the case has no grid source")
+        if self.source is not None:
+            case.source_index(self.source)
+        if not (np.isfinite(self.mag) and self.mag >= 0):
+            raise InputError(f"{self.kind} event at t = {self.t:g} s: magnitude must be >= 0, "
+                             f"got {self.mag}")
+
+    def apply(self, ctx):
+        ctx.net_state.src_mag[ctx._src(self.source)] = self.mag
+
+
+@dataclass(frozen=True)
+class GridSag(Event):
+    """Grid voltage sag lasting ``duration`` s; give ``residual`` (pu left) or ``depth`` (pu lost)."""
+
+    duration: float = 0.2
+    residual: float | None = None
+    depth: float | None = None
+    source: str | None = None
+    kind = "sag"
+
+    def _mag(self) -> float:
+        if (self.residual is None) == (self.depth is None):
+            raise InputError(f"sag event at t = {self.t:g} s: give exactly one of residual or depth")
+        return self.residual if self.residual is not None else 1.0 - self.depth
+
+    def check(self, case):
+        m = self._mag()
+        if not (np.isfinite(m) and 0 <= m):
+            raise InputError(f"sag event at t = {self.t:g} s: residual voltage must be >= 0, got {m}")
+        if not (np.isfinite(self.duration) and self.duration > 0):
+            raise InputError(f"sag event at t = {self.t:g} s: duration must be > 0, "
+                             f"got {self.duration}")
+        SourceMagnitude(self.t, m, self.source).check(case)
+
+    def expand(self):
+        return [SourceMagnitude(self.t, self._mag(), self.source),
+                SourceMagnitude(self.t + self.duration, 1.0, self.source)]
+
+
+@dataclass(frozen=True)
+class GridPhaseJump(Event):
+    """Grid voltage phase jump of ``deg`` degrees."""
+
+    deg: float = 0.0
+    source: str | None = None
+    kind = "phase"
+
+    def check(self, case):
+        SourceMagnitude(self.t, 1.0, self.source).check(case)
+        if not np.isfinite(self.deg):
+            raise InputError(f"phase event at t = {self.t:g} s: deg must be finite, got {self.deg}")
+
+    def apply(self, ctx):
+        ctx.net_state.src_phase[ctx._src(self.source)] += np.deg2rad(self.deg)
+
+
+@dataclass(frozen=True)
+class GridFrequencyStep(Event):
+    """Grid frequency step: the source rotates at f0 + ``df`` Hz from ``t`` on."""
+
+    df: float = 0.0
+    source: str | None = None
+    kind = "freq"
+
+    def check(self, case):
+        SourceMagnitude(self.t, 1.0, self.source).check(case)
+        if not np.isfinite(self.df):
+            raise InputError(f"freq event at t = {self.t:g} s: df must be finite, got {self.df}")
+
+    def apply(self, ctx):
+        s = ctx._src(self.source)
+        ns = ctx.net_state
+        ns.src_phase[s] += ns.src_dw[s] * (self.t - ns.src_t_ref[s])
+        ns.src_t_ref[s] = self.t
+        ns.src_dw[s] = 2 * np.pi * self.df
+
+
+@dataclass(frozen=True)
+class LoadChange(Event):
+    """Change a load (constant impedance): ``scale`` its dispatch power, or set p_mw/q_mvar.
+
+    ``load=None`` scales every load.
+    """
+
+    load: str | None = None
+    scale: float | None = None
+    p_mw: float | None = None
+    q_mvar: float | None = None
+    kind = "load"
+
+    def check(self, case):
+        if len(case.loads) == 0:
+            raise InputError(f"load event at t = {self.t:g} s: the case has no loads")
+        if self.load is not None:
+            case.load_index(self.load)
+        if self.scale is None and self.p_mw is None and self.q_mvar is None:
+            raise InputError(f"load event at t = {self.t:g} s: give scale or p_mw/q_mvar")
+        for nm in ("scale", "p_mw", "q_mvar"):
+            val = getattr(self, nm)
+            if val is not None and not np.isfinite(val):
+                raise InputError(f"load event at t = {self.t:g} s: {nm} must be finite, got {val}")
+        if self.scale is not None and self.scale < 0:
+            raise InputError(f"load event at t = {self.t:g} s: scale must be >= 0, got {self.scale}")
+
+    def apply(self, ctx):
+        case = ctx.case
+        ld = case.loads
+        idx = range(len(ld)) if self.load is None else [case.load_index(self.load)]
+        vd = case.dispatch.v_bus
+        cur = ctx.system.load_state
+        for j in idx:
+            s_old = cur[j]
+            if self.scale is not None:
+                s_new = ld.s[j] * self.scale
+            else:
+                p = s_old.real if self.p_mw is None else self.p_mw / case.s_base_mva
+                q = s_old.imag if self.q_mvar is None else self.q_mvar / case.s_base_mva
+                s_new = complex(p, q)
+            b = ld.bus[j]
+            ctx.net_state.bus_shunt[b] += np.conj(s_new - s_old) / abs(vd[b]) ** 2
+            cur[j] = s_new
+        ctx.refactor = True
+
+
+@dataclass(frozen=True)
+class BranchTrip(Event):
+    """Open a branch; reclose it after ``reclose_after`` s if given."""
+
+    branch: str = ""
+    reclose_after: float | None = None
+    kind = "trip"
+
+    def check(self, case):
+        case.branch_index(self.branch)
+        if self.reclose_after is not None and not self.reclose_after > 0:
+            raise InputError(f"trip event at t = {self.t:g} s: reclose_after must be > 0, "
+                             f"got {self.reclose_after}")
+
+    def expand(self):
+        out = [BranchSwitch(self.t, self.branch, False)]
+        if self.reclose_after is not None:
+            out.append(BranchSwitch(self.t + self.reclose_after, self.branch, True))
+        return out
+
+
+@dataclass(frozen=True)
+class BranchReclose(Event):
+    branch: str = ""
+    kind = "reclose"
+
+    def check(self, case):
+        case.branch_index(self.branch)
+
+    def expand(self):
+        return [BranchSwitch(self.t, self.branch, True)]
+
+
+@dataclass(frozen=True)
+class BranchSwitch(Event):
+    branch: str = ""
+    closed: bool = True
+    kind = "branch_switch"
+
+    def check(self, case):
+        case.branch_index(self.branch)
+
+    def apply(self, ctx):
+        ctx.net_state.branch_on[ctx.case.branch_index(self.branch)] = self.closed
+        ctx.refactor = True
+
+
+@dataclass(frozen=True)
+class BusFault(Event):
+    """Shunt fault z_f = r + jx (pu, system base) at ``bus``, cleared after ``duration`` s."""
+
+    bus: str = ""
+    r: float = 0.0
+    x: float = 1e-3
+    duration: float = 0.15
+    kind = "fault"
+
+    def check(self, case):
+        case.bus_index(self.bus)
+        if not (np.isfinite(self.r) and np.isfinite(self.x)) or self.r < 0:
+            raise InputError(f'fault event at bus "{self.bus}": r must be >= 0 and finite, '
+                             f"got r={self.r}, x={self.x}")
+        if self.r == 0 and self.x == 0:
+            raise InputError(f'fault event at bus "{self.bus}": fault impedance must be nonzero '
+                             "(use e.g. x=1e-4 for a bolted fault)")
+        if not (np.isfinite(self.duration) and self.duration > 0):
+            raise InputError(f'fault event at bus "{self.bus}": duration must be > 0, '
+                             f"got {self.duration}")
+
+    def expand(self):
+        y = 1.0 / complex(self.r, self.x)
+        return [BusShunt(self.t, self.bus, y.real, y.imag),
+                BusShunt(self.t + self.duration, self.bus, -y.real, -y.imag)]
+
+
+@dataclass(frozen=True)
+class BusShunt(Event):
+    bus: str = ""
+    g: float = 0.0
+    b: float = 0.0
+    kind = "bus_shunt"
+
+    def check(self, case):
+        case.bus_index(self.bus)
+
+    def apply(self, ctx):
+        ctx.net_state.bus_shunt[ctx.case.bus_index(self.bus)] += complex(self.g, self.b)
+        ctx.refactor = True
+
+
+@dataclass(frozen=True)
+class ConverterTrip(Event):
+    """Disconnect a converter: its current goes to zero, its states freeze."""
+
+    converter: str = ""
+    kind = "convtrip"
+
+    def check(self, case):
+        case.converter_index(self.converter)
+
+    def apply(self, ctx):
+        ctx.net_state.conv_on[ctx.case.converter_index(self.converter)] = 0.0
+        ctx.refactor = True
+
+
+KINDS = {
+    "setpoint": SetPoint, "sag": GridSag, "phase": GridPhaseJump, "freq": GridFrequencyStep,
+    "load": LoadChange, "trip": BranchTrip, "reclose": BranchReclose, "fault": BusFault,
+    "convtrip": ConverterTrip, "source_magnitude": SourceMagnitude,
+    "branch_switch": BranchSwitch, "bus_shunt": BusShunt,
+}
+
+
+def parse_event(spec: str) -> Event:
+    """Parse ``KIND@T[:key=value,...]`` (see the module docstring)."""
+    try:
+        head, _, body = spec.partition(":")
+        kind, _, tstr = head.partition("@")
+        t = float(tstr)
+    except ValueError:
+        raise InputError(f'event "{spec}": expected KIND@T[:key=value,...]') from None
+    kind = kind.strip().lower()
+    if kind not in KINDS:
+        raise InputError(f'event "{spec}": unknown kind "{kind}" (known: {", ".join(KINDS)})')
+    cls = KINDS[kind]
+    names = {f.name: f for f in fields(cls)}
+    kw = {}
+    for item in filter(None, (s.strip() for s in body.split(","))):
+        key, eq, val = item.partition("=")
+        key = key.strip()
+        if not eq or key not in names or key == "t":
+            raise InputError(f'event "{spec}": unknown field "{key}" for {kind} '
+                             f'(known: {", ".join(n for n in names if n != "t")})')
+        val = val.strip()
+        if key in ("converter", "branch", "bus", "load", "source"):
+            kw[key] = val
+        elif key == "closed":
+            kw[key] = val.lower() in ("1", "true", "yes")
+        else:
+            try:
+                kw[key] = float(val)
+            except ValueError:
+                raise InputError(f'event "{spec}": {key} must be a number, got "{val}"') from None
+    return cls(t, **kw)
+
+
+def event_from_dict(d: dict) -> Event:
+    d = dict(d)
+    kind = d.pop("kind")
+    return KINDS[kind](**d)

@@ -1,0 +1,290 @@
+"""Exact algebraic (quasi-static phasor) network, MODEL.md section 2, item 1.
+
+Augmented nodes are split into
+
+* C: converter internal nodes (their voltages are controller outputs);
+* S: fixed-voltage nodes (source internal nodes and ideal-source buses),
+  with ``v_S(t) = v0 * mag * exp(j (phase + dw (t - t_ref)))``;
+* B: every other node, eliminated.
+
+With I = Y V and no injection at B nodes,
+
+    Y_BB V_B = -Y_BC v_C - Y_BS v_S(t),
+    i_k = y_c,k (v_k - V_pcc(k))          (current leaving converter k).
+
+This is the Kron reduction, applied without ever forming the dense reduced
+matrix: Y_BB is factorized once per topology by SuperLU (fill-reducing
+ordering) and the factors are applied by compiled triangular solves
+(:func:`lu_solve`, :func:`lu_solve_t`) inside the right-hand side.  Topology
+events (trip, reclose, fault, load change, converter trip) build a new
+:class:`AlgebraicNetwork`.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ..case import Case
+from ..errors import InputError
+from .ybus import NodeMap, build_augmented, conv_admittance_sys
+
+NetArrays = namedtuple(
+    "NetArrays",
+    [
+        "nB", "Lp", "Li", "Lx", "Up", "Ui", "Ux", "Ud", "perm_r", "perm_c",
+        "pcc_b", "pcc_s", "yc", "bs_p", "bs_i", "bs_x", "v0", "mag", "phase", "dw", "t_ref",
+    ],
+)
+
+
+@dataclass
+class NetworkState:
+    """Switchable state of the network between events."""
+
+    bus_shunt: np.ndarray  # per-bus extra admittance (loads as impedance + faults), system pu
+    branch_on: np.ndarray
+    conv_on: np.ndarray
+    src_mag: np.ndarray
+    src_phase: np.ndarray
+    src_dw: np.ndarray
+    src_t_ref: np.ndarray
+
+    def copy(self) -> NetworkState:
+        return NetworkState(*(np.array(getattr(self, f)) for f in self.__dataclass_fields__))
+
+
+class AlgebraicNetwork:
+    """Factorized algebraic network of one topology.
+
+    ``arrays`` is the :data:`NetArrays` tuple handed to compiled code.
+    """
+
+    def __init__(self, case: Case, state: NetworkState):
+        nm = NodeMap.of(case)
+        self.case = case
+        self.nodes = nm
+        Y = build_augmented(
+            case, bus_shunt=state.bus_shunt, branch_on=state.branch_on, conv_on=state.conv_on, nodes=nm
+        ).tocsr()
+        fixed = np.zeros(nm.n, bool)
+        fixed[nm.src_node] = True
+        conv = np.zeros(nm.n, bool)
+        conv[nm.conv_node] = True
+        bmask = ~(fixed | conv)
+        self.B = np.flatnonzero(bmask)
+        self.S = nm.src_node.copy()
+        posB = -np.ones(nm.n, dtype=np.int64)
+        posB[self.B] = np.arange(len(self.B))
+        posS = -np.ones(nm.n, dtype=np.int64)
+        posS[self.S] = np.arange(len(self.S))
+        self.Y = Y
+        self.Ybb = Y[self.B][:, self.B].tocsc()
+        Ybs = Y[self.B][:, self.S].tocsr()
+        self.Ybs = Ybs
+        nB = len(self.B)
+        if nB:
+            try:
+                lu = spla.splu(self.Ybb, permc_spec="MMD_AT_PLUS_A")
+            except RuntimeError as exc:
+                raise InputError(
+                    f'network "{case.name}": the bus admittance matrix is singular ({exc}); '
+                    "a part of the network is floating (no converter, source or shunt)"
+                ) from None
+            self.lu = lu
+            L = sp.csc_matrix(lu.L)
+            U = sp.csc_matrix(lu.U)
+            Ld = L.diagonal()
+            if not np.allclose(Ld, 1.0):
+                raise RuntimeError("SuperLU returned a non-unit L")
+            L = sp.tril(L, -1, format="csc")
+            Ud = U.diagonal()
+            if np.any(np.abs(Ud) < 1e-300):
+                raise InputError(f'network "{case.name}": the bus admittance matrix is singular')
+            U = sp.triu(U, 1, format="csc")
+            L.sort_indices()
+            U.sort_indices()
+            perm_r = lu.perm_r.astype(np.int64)
+            perm_c = lu.perm_c.astype(np.int64)
+            self.nnz_lu = L.nnz + U.nnz + nB
+        else:
+            self.lu = None
+            L = U = sp.csc_matrix((0, 0), dtype=complex)
+            Ud = np.zeros(0, complex)
+            perm_r = perm_c = np.zeros(0, np.int64)
+            self.nnz_lu = 0
+        pcc = case.converters.bus
+        yc = conv_admittance_sys(case) * state.conv_on
+        self.arrays = NetArrays(
+            nB=np.int64(nB),
+            Lp=L.indptr.astype(np.int64), Li=L.indices.astype(np.int64), Lx=L.data.astype(complex),
+            Up=U.indptr.astype(np.int64), Ui=U.indices.astype(np.int64), Ux=U.data.astype(complex),
+            Ud=np.asarray(Ud, complex),
+            perm_r=perm_r, perm_c=perm_c,
+            pcc_b=posB[pcc].astype(np.int64), pcc_s=posS[pcc].astype(np.int64),
+            yc=np.asarray(yc, complex),
+            bs_p=Ybs.indptr.astype(np.int64), bs_i=Ybs.indices.astype(np.int64),
+            bs_x=Ybs.data.astype(complex),
+            v0=np.asarray(case.sources.v, complex).copy(),
+            mag=np.asarray(state.src_mag, float).copy(),
+            phase=np.asarray(state.src_phase, float).copy(),
+            dw=np.asarray(state.src_dw, float).copy(),
+            t_ref=np.asarray(state.src_t_ref, float).copy(),
+        )
+
+    # Python-level helpers (tests, Jacobians, diagnostics) -------------------
+    def solve(self, v_conv: np.ndarray, t: float = 0.0):
+        """(V_B, i_conv system pu) for converter voltages ``v_conv`` at time ``t``."""
+        VB = np.zeros(int(self.arrays.nB), complex)
+        ic = np.zeros(len(v_conv), complex)
+        vs = np.zeros(len(self.arrays.v0), complex)
+        work = np.zeros(int(self.arrays.nB), complex)
+        net_solve(t, np.asarray(v_conv, complex), self.arrays, VB, ic, vs, work)
+        return VB, ic
+
+    def bus_voltages(self, VB: np.ndarray, vS: np.ndarray) -> np.ndarray:
+        """Voltages of the case's buses from the solved B and S vectors."""
+        nb = self.nodes.nb
+        V = np.zeros(nb, complex)
+        for j, node in enumerate(self.B):
+            if node < nb:
+                V[node] = VB[j]
+        for j, node in enumerate(self.S):
+            if node < nb:
+                V[node] = vS[j]
+        return V
+
+
+def initial_network_state(case: Case) -> NetworkState:
+    """Network state at the dispatch: loads as constant impedances at their dispatch voltage."""
+    from .ybus import load_admittance
+
+    if case.dispatch is None:
+        raise InputError(f'case "{case.name}": has no dispatch; run the power flow first')
+    ns = len(case.sources)
+    return NetworkState(
+        bus_shunt=load_admittance(case, case.dispatch.v_bus),
+        branch_on=case.branches.in_service.astype(bool).copy(),
+        conv_on=np.ones(case.n_conv),
+        src_mag=np.ones(ns),
+        src_phase=np.zeros(ns),
+        src_dw=np.zeros(ns),
+        src_t_ref=np.zeros(ns),
+    )
+
+
+# ---------------------------------------------------------------------------
+# compiled kernels
+# ---------------------------------------------------------------------------
+
+
+@nb.njit(cache=True, nogil=True)
+def lu_solve(net, b, work):
+    """Solve Y_BB x = b in place (b overwritten by x); ``work`` has length nB.
+
+    SuperLU: Pr A Pc = L U  =>  y[perm_r] = b, L U z = y, x = z[perm_c].
+    """
+    n = net.nB
+    y = work
+    for i in range(n):
+        y[net.perm_r[i]] = b[i]
+    Lp, Li, Lx = net.Lp, net.Li, net.Lx
+    for j in range(n):  # forward, unit lower, column oriented
+        yj = y[j]
+        if yj != 0:
+            for p in range(Lp[j], Lp[j + 1]):
+                y[Li[p]] -= Lx[p] * yj
+    Up, Ui, Ux, Ud = net.Up, net.Ui, net.Ux, net.Ud
+    for j in range(n - 1, -1, -1):  # backward, column oriented
+        y[j] = y[j] / Ud[j]
+        yj = y[j]
+        if yj != 0:
+            for p in range(Up[j], Up[j + 1]):
+                y[Ui[p]] -= Ux[p] * yj
+    for j in range(n):
+        b[j] = y[net.perm_c[j]]
+
+
+@nb.njit(cache=True, nogil=True)
+def lu_solve_t(net, b, work):
+    """Solve Y_BB^T x = b in place (plain transpose, no conjugation)."""
+    n = net.nB
+    z = work
+    for j in range(n):
+        z[net.perm_c[j]] = b[j]
+    Up, Ui, Ux, Ud = net.Up, net.Ui, net.Ux, net.Ud
+    for j in range(n):  # U^T w = z: U^T lower; column j of U is row j of U^T
+        s = z[j]
+        for p in range(Up[j], Up[j + 1]):
+            s -= Ux[p] * z[Ui[p]]
+        z[j] = s / Ud[j]
+    Lp, Li, Lx = net.Lp, net.Li, net.Lx
+    for j in range(n - 1, -1, -1):  # L^T y = w, unit upper
+        s = z[j]
+        for p in range(Lp[j], Lp[j + 1]):
+            s -= Lx[p] * z[Li[p]]
+        z[j] = s
+    for i in range(n):
+        b[i] = z[net.perm_r[i]]
+
+
+@nb.njit(cache=True, nogil=True)
+def source_voltages(t, net, vs):
+    for s in range(len(net.v0)):
+        ang = net.phase[s] + net.dw[s] * (t - net.t_ref[s])
+        vs[s] = net.v0[s] * net.mag[s] * (np.cos(ang) + 1j * np.sin(ang))
+
+
+@nb.njit(cache=True, nogil=True)
+def net_solve(t, v, net, VB, ic, vs, work):
+    """Bus voltages VB and converter currents ic (system pu) from converter voltages v."""
+    source_voltages(t, net, vs)
+    nB = net.nB
+    for j in range(nB):
+        s = 0j
+        for p in range(net.bs_p[j], net.bs_p[j + 1]):
+            s -= net.bs_x[p] * vs[net.bs_i[p]]
+        VB[j] = s
+    nc = len(v)
+    for k in range(nc):
+        jb = net.pcc_b[k]
+        if jb >= 0:
+            VB[jb] += net.yc[k] * v[k]
+    if nB > 0:
+        lu_solve(net, VB, work)
+    for k in range(nc):
+        jb = net.pcc_b[k]
+        if jb >= 0:
+            u = VB[jb]
+        else:
+            u = vs[net.pcc_s[k]]
+        ic[k] = net.yc[k] * (v[k] - u)
+
+
+@nb.njit(cache=True, nogil=True)
+def net_adjoint(net, h, w, tmp, work):
+    """w = Y_red^T h for the Kron-reduced converter admittance (system pu).
+
+    Y_red = Y_CC - Y_CB Y_BB^-1 Y_BC with Y_CC = diag(yc), Y_CB = -yc at the
+    PCC, so Y_red^T h = yc h - yc (Y_BB^-T (yc h))_pcc.
+    """
+    nB = net.nB
+    for j in range(nB):
+        tmp[j] = 0j
+    nc = len(h)
+    for k in range(nc):
+        jb = net.pcc_b[k]
+        if jb >= 0:
+            tmp[jb] += net.yc[k] * h[k]
+    if nB > 0:
+        lu_solve_t(net, tmp, work)
+    for k in range(nc):
+        jb = net.pcc_b[k]
+        w[k] = net.yc[k] * h[k]
+        if jb >= 0:
+            w[k] -= net.yc[k] * tmp[jb]

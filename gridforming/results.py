@@ -1,0 +1,148 @@
+"""A simulation run: time, states and named per-converter signals with units.
+
+Signals (per converter, per unit on the converter's own rating unless
+stated): ``v`` |v| (pu), ``angle`` arg v (rad), ``P`` and ``Q`` at the
+converter voltage node (pu), ``f`` frequency f0 + (d arg v/dt)/(2 pi) (Hz,
+MODEL.md 1), ``i`` current magnitude (pu), ``H`` the controller's storage
+function (pu; NaN where the controller has none).  ``unit="phys"`` converts
+to kV (line-to-line RMS), rad, MW, Mvar, Hz, kA.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .case import Case
+from .errors import InputError
+
+SIGNALS = ("v", "angle", "P", "Q", "f", "i", "H")
+SIGNAL_UNITS = ("pu", "rad", "pu", "pu", "Hz", "pu", "pu")
+PHYS_UNITS = {"v": "kV", "angle": "rad", "P": "MW", "Q": "Mvar", "f": "Hz", "i": "kA", "H": "pu"}
+
+
+@dataclass
+class Run:
+    """The result of :func:`gridforming.simulate`.
+
+    ``x``: (nt, nx) states named ``state_names`` with ``state_units``;
+    ``signals``: (nt, len(signal_names), n_conv).  ``status`` is
+    "complete" or "failed" (then ``message`` says why and the arrays hold
+    what was computed up to the failure).
+    """
+
+    run_id: str
+    case: Case
+    controllers: list[str]
+    params: np.ndarray
+    param_names: dict
+    t: np.ndarray
+    x: np.ndarray
+    state_names: list[str]
+    state_units: list[str]
+    signals: np.ndarray
+    signal_names: tuple = SIGNALS
+    signal_units: tuple = SIGNAL_UNITS
+    events: list = field(default_factory=list)
+    solver: dict = field(default_factory=dict)
+    stats: dict = field(default_factory=dict)
+    wall_time_s: float = 0.0
+    status: str = "complete"
+    message: str = ""
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def converters(self) -> list[str]:
+        return list(self.case.converters.names)
+
+    def _conv(self, converter):
+        if converter is None:
+            return slice(None)
+        if isinstance(converter, list | tuple | np.ndarray):
+            return [self.case.converter_index(c) for c in converter]
+        return self.case.converter_index(converter)
+
+    def signal(self, name: str, converter=None, unit: str = "pu") -> np.ndarray:
+        """Signal ``name`` over time for one converter (1-D) or all ((nt, n_conv))."""
+        if name not in self.signal_names:
+            raise InputError(f'unknown signal "{name}" (known: {", ".join(self.signal_names)})')
+        if unit not in ("pu", "phys"):
+            raise InputError(f'unit must be "pu" or "phys", got {unit!r}')
+        q = self.signal_names.index(name)
+        data = self.signals[:, q, :]
+        if unit == "phys":
+            data = data * self.phys_factor(name)[None, :]
+        return data[:, self._conv(converter)]
+
+    def phys_factor(self, name: str) -> np.ndarray:
+        """Factor from converter pu to physical units, per converter."""
+        cv = self.case.converters
+        vb = self.case.buses.vn_kv[cv.bus]
+        if name == "v":
+            return vb
+        if name in ("P", "Q"):
+            return cv.s_mva.copy()
+        if name == "i":
+            return cv.s_mva / (np.sqrt(3) * vb)
+        return np.ones(len(cv))
+
+    def state(self, name: str) -> np.ndarray:
+        try:
+            j = self.state_names.index(name)
+        except ValueError:
+            raise InputError(f'unknown state "{name}"') from None
+        return self.x[:, j]
+
+    def to_pandas(self, unit: str = "pu"):
+        """Wide DataFrame indexed by time, columns (signal, converter)."""
+        import pandas as pd
+
+        cols, data = [], []
+        for q, nm in enumerate(self.signal_names):
+            vals = self.signal(nm, unit=unit)
+            for k, cn in enumerate(self.converters):
+                cols.append((nm, cn))
+                data.append(vals[:, k])
+        df = pd.DataFrame(np.column_stack(data) if data else None, index=pd.Index(self.t, name="t_s"),
+                          columns=pd.MultiIndex.from_tuples(cols, names=["signal", "converter"]))
+        return df
+
+    def save(self, path, overwrite: bool = False) -> str:
+        """Append this run to an HDF5 store; returns the run id."""
+        from .store import write_run
+
+        return write_run(path, self, overwrite=overwrite)
+
+    def summary_rows(self) -> list[dict]:
+        """Per converter: final |v|, P, Q, f and the extremes (pu, Hz)."""
+        rows = []
+        for k, cn in enumerate(self.converters):
+            s = self.signals[:, :, k]
+            f = s[:, self.signal_names.index("f")]
+            rows.append({
+                "converter": cn,
+                "v_end": s[-1, 0], "P_end": s[-1, 2], "Q_end": s[-1, 3], "f_end_Hz": f[-1],
+                "v_min": np.min(s[:, 0]), "i_max": np.max(s[:, 5]),
+                "df_max_Hz": np.max(np.abs(f - self.case.f0_hz)),
+            })
+        return rows
+
+    def summary(self) -> str:
+        head = (f"run {self.run_id}: case {self.case.name}, {len(self.t)} samples to t = "
+                f"{self.t[-1] if len(self.t) else 0:g} s, status {self.status}, "
+                f"wall {self.wall_time_s:.3g} s, solver {self.solver.get('name', '?')}, "
+                f"steps {self.stats.get('steps', '?')}")
+        rows = self.summary_rows()
+        lines = [head, f"{'converter':<14}{'|v| end':>9}{'P end':>9}{'Q end':>9}{'f end Hz':>11}"
+                       f"{'|v| min':>9}{'|i| max':>9}{'max|df| Hz':>12}"]
+        shown = rows if len(rows) <= 12 else rows[:6] + rows[-6:]
+        for r in shown:
+            lines.append(f"{r['converter']:<14}{r['v_end']:9.4f}{r['P_end']:9.4f}{r['Q_end']:9.4f}"
+                         f"{r['f_end_Hz']:11.4f}{r['v_min']:9.4f}{r['i_max']:9.4f}"
+                         f"{r['df_max_Hz']:12.4f}")
+        if len(rows) > 12:
+            lines.insert(8, f"... ({len(rows) - 12} more converters)")
+        if self.message:
+            lines.append(self.message)
+        return "\n".join(lines)

@@ -1,0 +1,247 @@
+"""The simulation routine: system + events + solver -> :class:`~gridforming.results.Run`.
+
+The time axis is cut at every event time; each smooth piece is integrated
+by the solver from the state reached (states are continuous across
+events; signals such as P may jump).  Topology events refactor the
+network.  Output samples are on a uniform grid ``dt_out`` plus the event
+instants.  On failure the run keeps what was computed, is marked
+``failed`` with the reason, is saved if ``out`` was given, and
+:class:`~gridforming.errors.SimulationError` is raised with it attached.
+"""
+
+from __future__ import annotations
+
+import time
+import uuid
+
+import numpy as np
+
+from . import __version__
+from .case import Case
+from .errors import InputError, SimulationError
+from .events import Event, EventContext
+from .network.algebraic import NetworkState
+from .results import Run
+from .solvers import Problem, make_solver
+from .system import System, rhs_kernel
+
+DEFAULT_RTOL = 1e-6
+DEFAULT_ATOL = 1e-8
+MAX_OUTPUT_VALUES = 2.0e7  # samples x states kept in memory by default
+
+
+def _output_grid(t_end: float, dt_out: float | None, nx: int, event_times) -> np.ndarray:
+    if dt_out is None:
+        n = int(min(np.ceil(t_end / 1e-3), max(50, MAX_OUTPUT_VALUES // max(nx, 1))))
+        dt_out = t_end / max(n, 1)
+    if not (np.isfinite(dt_out) and dt_out > 0):
+        raise InputError(f"dt_out must be > 0, got {dt_out}")
+    n = int(np.floor(t_end / dt_out + 1e-9))
+    grid = np.arange(n + 1) * dt_out
+    if grid[-1] < t_end - 1e-12:
+        grid = np.append(grid, t_end)
+    grid = np.union1d(grid, np.asarray(list(event_times), float))
+    return grid[(grid >= 0) & (grid <= t_end)]
+
+
+def simulate(
+    case: Case,
+    controller="ph-lvoc",
+    params: dict | None = None,
+    *,
+    t_end: float,
+    events: list[Event] | tuple = (),
+    converter_params: dict | None = None,
+    solver: str = "dopri5",
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    solver_options: dict | None = None,
+    dt_out: float | None = None,
+    x0: np.ndarray | None = None,
+    progress: bool | None = None,
+    run_id: str | None = None,
+    out=None,
+) -> Run:
+    """Simulate ``case`` with ``controller`` on every converter.
+
+    Parameters
+    ----------
+    case : a :class:`~gridforming.case.Case` (dispatched if it has no dispatch yet).
+    controller : registry name ("ph-lvoc", "dvoc") or {converter: name}.
+    params : values for all converters (names per the controller's ``PARAMS``).
+    converter_params : {converter: {param: value}} overrides (explicit set-points
+        override the dispatch).
+    t_end : end time in s (the run starts at 0 from the dispatch or ``x0``).
+    events : :mod:`gridforming.events` records with 0 <= t <= t_end.
+    solver, rtol, atol, solver_options : see :mod:`gridforming.solvers`;
+        tolerances are recorded with the run (defaults 1e-6 / 1e-8).
+    dt_out : output sampling (s); default 1 ms, coarser for very large systems
+        so that at most 2e7 state values are kept.
+    progress : tqdm bar (None: shown when the run lasts more than 2 s).
+    out : HDF5 path; the run (complete or failed) is appended to it.
+    """
+    from .network.powerflow import dispatch as _dispatch
+
+    wall0 = time.perf_counter()
+    if not (isinstance(t_end, int | float) and np.isfinite(t_end) and t_end > 0):
+        raise InputError(f"t_end must be a finite number > 0, got {t_end!r}")
+    if case.dispatch is None:
+        case = _dispatch(case)
+    else:
+        case.validate()
+    system = System(case, controller, params, converter_params)
+    system.load_state = case.loads.s.astype(complex).copy()
+    slv = make_solver(solver, rtol, atol, **(solver_options or {}))
+    # events
+    prim: list[Event] = []
+    for ev in events:
+        if not isinstance(ev, Event):
+            raise InputError(f"events must be gridforming.events records, got {ev!r}")
+        if not (np.isfinite(ev.t) and 0 <= ev.t <= t_end):
+            raise InputError(f"event {ev.describe()}: time {ev.t} s is outside [0, t_end = {t_end}]")
+        ev.check(case)
+        for p in ev.expand():
+            p.check(case)
+            prim.append(p)
+    prim.sort(key=lambda e: e.t)
+    ev_times = sorted({e.t for e in prim if e.t <= t_end})
+    x = system.x0.copy() if x0 is None else np.asarray(x0, float).copy()
+    if x.shape != (system.nx,):
+        raise InputError(f"x0 must have {system.nx} entries, got shape {x.shape}")
+    grid = _output_grid(float(t_end), dt_out, system.nx, ev_times)
+    T = np.zeros(len(grid))
+    X = np.zeros((len(grid), system.nx))
+    S = np.zeros((len(grid), len(system.SIGNALS), case.n_conv))
+    counters = {"steps": 0, "accepted": 0, "rejected": 0, "rhs": 0, "jac": 0, "lu": 0,
+                "network_factorizations": 1, "segments": 0}
+    filled = 0
+    # the first sample at t = 0
+    T[0] = 0.0
+    X[0] = x
+    t = 0.0
+    status, message = "complete", ""
+    applied: list[dict] = []
+    pending = [e for e in prim]
+    if progress is None:
+        progress = True
+    bar = None
+    if progress:
+        try:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=float(t_end), unit="s sim", delay=2.0, leave=False,
+                       bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]")
+        except Exception:  # pragma: no cover - tqdm missing
+            bar = None
+
+    def apply_events_at(tn):
+        nonlocal pending
+        now = [e for e in pending if e.t <= tn + 1e-15]
+        pending = [e for e in pending if e.t > tn + 1e-15]
+        if not now:
+            return
+        ctx = EventContext(system, x, tn)
+        for e in now:
+            e.apply(ctx)
+            applied.append(e.to_dict())
+        system.set_params(ctx.P)
+        if ctx.refactor:
+            system.set_network(ctx.net_state)
+            counters["network_factorizations"] += 1
+        elif not _same_sources(ctx.net_state, system.net_state):
+            system.update_sources(ctx.net_state)
+
+    S[0] = system.signals(T[:1], X[:1])[0]
+    filled = 1
+    h = 0.0
+    try:
+        apply_events_at(0.0)
+        if ev_times and ev_times[0] == 0.0:
+            S[0] = system.signals(T[:1], X[:1])[0]  # post-event signals at t = 0
+        bounds = [tb for tb in ev_times if tb > 0.0] + [float(t_end)]
+        chunk = float(t_end) / 50.0
+        for tb in bounds:
+            while t < tb - 1e-15:
+                t1 = min(tb, t + chunk)
+                if tb - t1 < 1e-12:
+                    t1 = tb
+                sel = (grid > t + 1e-15) & (grid <= t1 + 1e-15)
+                t_out = grid[sel]
+                prob = Problem(rhs=system.rhs, n=system.nx,
+                               jac=system.jac_ode if slv.name.startswith("scipy") else None,
+                               kernel=(rhs_kernel, (system.net.arrays, system.sa, system.buf)))
+                seg = slv.integrate(prob, t, t1, x, t_out, h0=h)
+                for key, val in seg.counters.items():
+                    if val >= 0:
+                        counters[key] += val
+                counters["segments"] += 1
+                nf = seg.n_filled
+                if nf:
+                    T[filled:filled + nf] = t_out[:nf]
+                    X[filled:filled + nf] = seg.x_out
+                    S[filled:filled + nf] = system.signals(t_out[:nf], seg.x_out)
+                    filled += nf
+                if seg.status != 0:
+                    status = "failed"
+                    message = (f"integration failed at t = {seg.t_end:.6g} s with solver "
+                               f"{slv.name}: {seg.message}")
+                    raise _Stop
+                x = seg.x_end
+                t = t1
+                h = seg.h_last
+                if bar is not None:
+                    bar.update(t1 - bar.n)
+            apply_events_at(tb)
+            if filled and abs(T[filled - 1] - tb) < 1e-12 and pending is not None:
+                # the sample at an event instant shows the post-event signals
+                S[filled - 1] = system.signals(T[filled - 1:filled], X[filled - 1:filled])[0]
+    except _Stop:
+        pass
+    except (InputError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError) as exc:
+        status = "failed"
+        message = f"simulation stopped at t = {t:.6g} s: {exc}"
+    finally:
+        if bar is not None:
+            bar.close()
+    if status == "complete" and not np.all(np.isfinite(X[:filled])):
+        status, message = "failed", "the state became non-finite"
+    run = Run(
+        run_id=run_id or f"{case.name}-{uuid.uuid4().hex[:8]}",
+        case=case,
+        controllers=list(system.controller_names),
+        params=system.P.copy(),
+        param_names={m.NAME: [p.name for p in m.PARAMS] for m in set(system.modules)},
+        t=T[:filled].copy(), x=X[:filled].copy(),
+        state_names=list(system.state_names), state_units=list(system.state_units),
+        signals=S[:filled].copy(),
+        events=applied + [e.to_dict() for e in pending],
+        solver=slv.describe(),
+        stats=counters,
+        wall_time_s=time.perf_counter() - wall0,
+        status=status,
+        message=message,
+        meta={"version": __version__, "t_end": float(t_end),
+              "controller_columns": _columns(system)},
+    )
+    if out is not None:
+        run.save(out)
+    if status != "complete":
+        raise SimulationError(message + (f"; partial run saved to {out}" if out else ""), run=run)
+    return run
+
+
+class _Stop(Exception):
+    pass
+
+
+def _same_sources(a: NetworkState, b: NetworkState) -> bool:
+    return (np.array_equal(a.src_mag, b.src_mag) and np.array_equal(a.src_phase, b.src_phase)
+            and np.array_equal(a.src_dw, b.src_dw) and np.array_equal(a.src_t_ref, b.src_t_ref))
+
+
+def _columns(system: System) -> dict:
+    out = {}
+    for m in set(system.modules):
+        cols = [n for n in dir(m) if n.startswith("C_")]
+        out[m.NAME] = sorted(cols, key=lambda c: getattr(m, c))
+    return out

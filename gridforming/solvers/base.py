@@ -1,0 +1,89 @@
+"""Solver contract.
+
+A solver is a small object that integrates ``M x' = f(t, x)`` over one
+smooth segment ``[t0, t1]`` (the caller restarts it at every event).  It
+sees a :class:`Problem`, never the system:
+
+* ``rhs(t, x) -> dx`` (Python callable), and for compiled solvers
+  ``kernel`` = (numba function ``f(t, x, dx, args)``, ``args``);
+* ``jac(t, x)`` (dense or sparse df/dx) or ``None``;
+* ``mass`` (``None`` = identity).
+
+``Solver.integrate(problem, t0, t1, x0, t_out)`` returns a
+:class:`SegmentResult`: the states at the requested output times
+``t_out`` (strictly inside ``(t0, t1]``, sorted), the state at ``t1``,
+counters (steps, accepted, rejected, RHS and Jacobian evaluations, LU
+factorizations) and a status.  A failed segment (``status != 0``) returns
+everything computed up to the failure and a message; it never raises from
+inside compiled code.
+
+Tolerances are explicit: every solver takes ``rtol`` and ``atol`` and has
+no silent defaults; unknown options are rejected.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+
+STATUS_TEXT = {
+    0: "success",
+    1: "maximum number of steps reached",
+    2: "step size fell below the minimum (the problem may be too stiff or singular)",
+    3: "the state became non-finite (NaN or inf)",
+    4: "the solver failed",
+}
+
+
+@dataclass
+class Problem:
+    rhs: Callable
+    n: int
+    jac: Callable | None = None
+    mass: object | None = None
+    kernel: tuple | None = None  # (numba function f(t, x, dx, args), args)
+
+
+@dataclass
+class SegmentResult:
+    x_out: np.ndarray  # (n_filled, n)
+    n_filled: int
+    t_end: float
+    x_end: np.ndarray
+    status: int
+    h_last: float
+    counters: dict = field(default_factory=dict)
+    message: str = ""
+
+
+COUNTERS = ("steps", "accepted", "rejected", "rhs", "jac", "lu")
+
+
+class Solver:
+    """Base class: ``name``, explicit ``rtol``/``atol``, ``options``."""
+
+    name = "base"
+    OPTIONS: tuple[str, ...] = ()
+
+    def __init__(self, rtol: float, atol: float, **options):
+        for key in options:
+            if key not in self.OPTIONS:
+                raise InputError(f'solver "{self.name}": unknown option "{key}" '
+                                 f'(known: {", ".join(self.OPTIONS) or "none"})')
+        for nm, val in (("rtol", rtol), ("atol", atol)):
+            if val is None or not np.isfinite(val) or val <= 0:
+                raise InputError(f'solver "{self.name}": {nm} must be > 0, got {val}')
+        self.rtol = float(rtol)
+        self.atol = float(atol)
+        self.options = options
+
+    def describe(self) -> dict:
+        return {"name": self.name, "rtol": self.rtol, "atol": self.atol, **self.options}
+
+    def integrate(self, problem: Problem, t0: float, t1: float, x0: np.ndarray,
+                  t_out: np.ndarray, h0: float = 0.0) -> SegmentResult:
+        raise NotImplementedError

@@ -1,0 +1,60 @@
+"""scipy.integrate.solve_ivp as a solver object (BDF, Radau, RK45, LSODA).
+
+The stiff methods get the analytic Jacobian of the ODE with the network
+eliminated (:meth:`gridforming.system.System.jac_ode`, dense: use for small
+and medium systems).  Counters come from scipy's ``nfev``/``njev``/``nlu``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .base import Problem, SegmentResult, Solver
+
+
+class ScipySolver(Solver):
+    """``method`` in BDF, Radau, RK45, LSODA.  Options: ``max_step``, ``first_step``."""
+
+    OPTIONS = ("max_step", "first_step")
+    METHODS = ("BDF", "Radau", "RK45", "LSODA")
+
+    def __init__(self, method: str, rtol: float, atol: float, **options):
+        from ..errors import InputError
+
+        if method not in self.METHODS:
+            raise InputError(f'scipy method must be one of {self.METHODS}, got "{method}"')
+        self.name = f"scipy-{method.lower()}"
+        self.method = method
+        super().__init__(rtol, atol, **options)
+
+    def describe(self) -> dict:
+        return {**super().describe(), "method": self.method}
+
+    def integrate(self, problem: Problem, t0, t1, x0, t_out, h0: float = 0.0) -> SegmentResult:
+        kw = {}
+        if self.method in ("BDF", "Radau", "LSODA") and problem.jac is not None:
+            kw["jac"] = problem.jac
+        if "max_step" in self.options:
+            kw["max_step"] = self.options["max_step"]
+        if self.options.get("first_step"):
+            kw["first_step"] = self.options["first_step"]
+        t_out = np.asarray(t_out, float)
+        req = t_out[(t_out > t0) & (t_out <= t1)]
+        t_eval = req if len(req) and req[-1] >= t1 else np.concatenate([req, [t1]])
+        sol = solve_ivp(problem.rhs, (t0, t1), np.asarray(x0, float), method=self.method,
+                        t_eval=t_eval, rtol=self.rtol, atol=self.atol, **kw)
+        ys = sol.y.T
+        ok = sol.status == 0
+        nfill = min(len(req), len(ys))
+        X = ys[:nfill] if nfill else np.zeros((0, len(x0)))
+        if ok:
+            x_end, t_end = ys[-1], float(t1)
+        else:
+            x_end = ys[-1] if len(ys) else np.asarray(x0, float)
+            t_end = float(sol.t[-1]) if len(sol.t) else float(t0)
+        # scipy does not report step counts; -1 marks "not available"
+        counters = {"steps": -1, "accepted": -1, "rejected": -1,
+                    "rhs": int(sol.nfev), "jac": int(sol.njev), "lu": int(sol.nlu)}
+        return SegmentResult(X, nfill, t_end, x_end, 0 if ok else 4, 0.0, counters,
+                             "" if ok else str(sol.message))

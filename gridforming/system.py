@@ -1,0 +1,402 @@
+"""Assembly: converters + network -> one compiled right-hand side and its Jacobians.
+
+State vector ``x``: the controllers' states, converter after converter, at
+offsets ``off[k]`` (the ``ideal`` fidelity has two states per converter,
+the converter voltage v_k = x[off] + j x[off+1] in pu).  The network is
+algebraic (:mod:`.network.algebraic`): for given converter voltages it
+yields the bus voltages V_B and the port currents i_k.  The assembler only
+sees controller codes, state offsets and ports (v, i, and for adjoint
+controllers the cotangent g and network gradient w).
+
+Two Jacobians:
+
+* :meth:`System.jac_dae`: the sparse Jacobian of the index-1 DAE
+  ``M z' = F(t, z)``, z = [x, Re/Im V_B], M = diag(I, 0): controller rows
+  couple only a converter's own states and its PCC voltage; network rows
+  are the constant real form of [Y_BC, Y_BB].  This is the sparse system a
+  stiff solver with mass matrix factorizes.
+* :meth:`System.jac_ode`: the Jacobian of the ODE x' = f(t, x) with the
+  network eliminated, J = Fv + Fi T + Fw T^T (Gv + Gi T), T = d i/d v the
+  (dense) Kron-reduced map; for small and medium systems (scipy BDF/Radau).
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numba as nb
+import numpy as np
+import scipy.sparse as sp
+
+from . import controllers as ctl
+from .case import Case
+from .errors import InputError
+from .network.algebraic import AlgebraicNetwork, NetworkState, net_adjoint, net_solve
+
+SysArrays = namedtuple(
+    "SysArrays", ["nc", "off", "codes", "grp_ptr", "grp_idx", "P", "scale", "active", "adj"]
+)
+Buf = namedtuple("Buf", ["v", "isys", "iconv", "w", "g", "h", "VB", "vs", "work", "tmp"])
+
+
+def _buffers(nc: int, nB: int, ns: int) -> Buf:
+    c = lambda n: np.zeros(n, complex)  # noqa: E731
+    return Buf(c(nc), c(nc), c(nc), c(nc), c(nc), c(nc), c(nB), c(ns), c(nB), c(nB))
+
+
+@nb.njit(cache=True, nogil=True)
+def _ports(t, x, net, sa, buf):
+    """Converter voltages, network solution, port currents (conv pu), adjoint gradient."""
+    nc = sa.nc
+    v = buf.v
+    for k in range(nc):
+        o = sa.off[k]
+        v[k] = x[o] + 1j * x[o + 1]
+    net_solve(t, v, net, buf.VB, buf.isys, buf.vs, buf.work)
+    for k in range(nc):
+        buf.iconv[k] = buf.isys[k] * sa.scale[k]
+    if sa.adj:
+        for gi in range(len(sa.codes)):
+            idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
+            ctl.dispatch_cotangent(sa.codes[gi], x, idx, sa.off, v, buf.iconv, sa.P, buf.g)
+        for k in range(nc):
+            buf.h[k] = sa.scale[k] * np.conj(buf.g[k]) * sa.active[k]
+        net_adjoint(net, buf.h, buf.w, buf.tmp, buf.work)
+        for k in range(nc):
+            buf.w[k] = np.conj(buf.w[k])
+    else:
+        for k in range(nc):
+            buf.w[k] = 0j
+
+
+@nb.njit(cache=True, nogil=True)
+def system_rhs(t, x, dx, net, sa, buf):
+    """dx = f(t, x) for the whole system."""
+    _ports(t, x, net, sa, buf)
+    for gi in range(len(sa.codes)):
+        idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
+        ctl.dispatch_rhs(sa.codes[gi], x, dx, idx, sa.off, buf.v, buf.iconv, buf.w, sa.P)
+    for k in range(sa.nc):
+        if sa.active[k] == 0.0:
+            o = sa.off[k]
+            dx[o] = 0.0
+            dx[o + 1] = 0.0
+
+
+@nb.njit(cache=True, nogil=True)
+def system_blocks(t, x, net, sa, buf, Fv, Fi, Fw, Gv, Gi):
+    _ports(t, x, net, sa, buf)
+    for gi in range(len(sa.codes)):
+        idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
+        ctl.dispatch_jac(sa.codes[gi], x, idx, sa.off, buf.v, buf.iconv, buf.w, sa.P,
+                         Fv, Fi, Fw, Gv, Gi)
+    for k in range(sa.nc):
+        if sa.active[k] == 0.0:
+            Fv[k] = 0.0
+            Fi[k] = 0.0
+            Fw[k] = 0.0
+            Gv[k] = 0.0
+            Gi[k] = 0.0
+
+
+@nb.njit(cache=True, nogil=True)
+def system_signals(ts, X, net, sa, buf, dx, out):
+    """Per saved time: |v|, angle, P, Q, f-deviation (rad/s), |i|, H (out[:, q, k])."""
+    nt = len(ts)
+    H = np.zeros(sa.nc)
+    for n in range(nt):
+        x = X[n]
+        system_rhs(ts[n], x, dx, net, sa, buf)
+        for gi in range(len(sa.codes)):
+            idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
+            ctl.dispatch_energy(sa.codes[gi], idx, buf.v, buf.iconv, sa.P, H)
+        for k in range(sa.nc):
+            vk = buf.v[k]
+            ik = buf.iconv[k]
+            o = sa.off[k]
+            r2 = vk.real ** 2 + vk.imag ** 2
+            s = vk * np.conj(ik)
+            out[n, 0, k] = np.sqrt(r2)
+            out[n, 1, k] = np.arctan2(vk.imag, vk.real)
+            out[n, 2, k] = s.real
+            out[n, 3, k] = s.imag
+            out[n, 4, k] = (vk.real * dx[o + 1] - vk.imag * dx[o]) / r2 if r2 > 0 else 0.0
+            out[n, 5, k] = abs(ik)
+            out[n, 6, k] = H[k]
+
+
+def _real_block(c: complex) -> np.ndarray:
+    return np.array([[c.real, -c.imag], [c.imag, c.real]])
+
+
+class System:
+    """A case with a controller on every converter, ready to integrate.
+
+    ``controller``: a registry name for all converters, or a dict
+    {converter name: controller name}.  ``params``: values for all
+    converters; ``converter_params``: {converter name: {param: value}}
+    overriding them (explicit set-points override the dispatch).
+    """
+
+    def __init__(self, case: Case, controller="ph-lvoc", params: dict | None = None,
+                 converter_params: dict | None = None, net_state: NetworkState | None = None):
+        from .network.algebraic import initial_network_state
+
+        if case.dispatch is None:
+            raise InputError(f'case "{case.name}": has no dispatch; run the power flow first')
+        self.case = case
+        nc = case.n_conv
+        params = dict(params or {})
+        converter_params = dict(converter_params or {})
+        names = case.converters.names
+        for cname in converter_params:
+            if cname not in names:
+                case.converter_index(cname)  # raises with the known names
+        if isinstance(controller, str):
+            assign = [controller] * nc
+        else:
+            for cname in controller:
+                case.converter_index(cname)
+            assign = [controller.get(n, "ph-lvoc") for n in names]
+        mods = [ctl.get(a) for a in assign]
+        # reject unknown parameter names loudly
+        for pname in params:
+            if not any(pname in {p.name for p in m.PARAMS} for m in set(mods)):
+                known = sorted({p.name for m in set(mods) for p in m.PARAMS})
+                raise InputError(f'unknown parameter "{pname}" for controller(s) '
+                                 f'{sorted({m.NAME for m in mods})} (known: {", ".join(known)})')
+        for cname, cp in converter_params.items():
+            m = mods[names.index(cname)]
+            for pname in cp:
+                if pname not in {p.name for p in m.PARAMS}:
+                    raise InputError(f'converter "{cname}": unknown parameter "{pname}" for '
+                                     f'{m.NAME} (known: {", ".join(p.name for p in m.PARAMS)})')
+        scale = case.conv_scale()
+        self.controller_names = assign
+        self.modules = mods
+        width = max(m.NCOL for m in mods)
+        P = np.zeros((nc, width))
+        adj = False
+        disp = case.dispatch
+        for k in range(nc):
+            m = mods[k]
+            vals = {pn: pv for pn, pv in params.items() if pn in {p.name for p in m.PARAMS}}
+            vals.update(converter_params.get(names[k], {}))
+            row = m.setup(case, k, vals, disp.s_conv[k] * scale[k], disp.v_conv[k])
+            P[k, : len(row)] = row
+            adj = adj or m.needs_adjoint(row)
+        codes_all = np.array([ctl.CODES[a] for a in assign], dtype=np.int64)
+        codes = np.unique(codes_all)
+        grp_idx = np.concatenate([np.flatnonzero(codes_all == c) for c in codes]).astype(np.int64)
+        grp_ptr = np.concatenate([[0], np.cumsum([np.sum(codes_all == c) for c in codes])]).astype(
+            np.int64)
+        nstates = [len(m.STATES) for m in mods]
+        off = np.concatenate([[0], np.cumsum(nstates)[:-1]]).astype(np.int64)
+        self.nx = int(sum(nstates))
+        self.state_names = [f"{names[k]}.{s}" for k in range(nc) for s in mods[k].STATES]
+        self.state_units = [u for k in range(nc) for u in mods[k].STATE_UNITS]
+        self.sa = SysArrays(nc=np.int64(nc), off=off, codes=codes.astype(np.int64), grp_ptr=grp_ptr,
+                            grp_idx=grp_idx, P=P, scale=scale.astype(float),
+                            active=np.ones(nc), adj=bool(adj))
+        self.net_state = net_state or initial_network_state(case)
+        self.set_network(self.net_state)
+        x0 = np.zeros(self.nx)
+        x0[off] = disp.v_conv.real
+        x0[off + 1] = disp.v_conv.imag
+        self.x0 = x0
+        self.stats = {"rhs": 0, "jac": 0}
+        self.load_state = case.loads.s.astype(complex).copy()
+
+    # ------------------------------------------------------------------
+    def set_network(self, state: NetworkState) -> None:
+        """(Re)factorize the network for a topology/network state."""
+        self.net_state = state
+        self.net = AlgebraicNetwork(self.case, state)
+        self.sa = self.sa._replace(active=np.asarray(state.conv_on, float).copy())
+        a = self.net.arrays
+        self.buf = _buffers(int(self.sa.nc), int(a.nB), len(a.v0))
+        self._T = None
+
+    def update_sources(self, state: NetworkState) -> None:
+        """Change grid-source magnitude/phase/frequency without refactorizing."""
+        self.net_state = state
+        self.net.arrays = self.net.arrays._replace(
+            mag=np.asarray(state.src_mag, float).copy(), phase=np.asarray(state.src_phase, float).copy(),
+            dw=np.asarray(state.src_dw, float).copy(), t_ref=np.asarray(state.src_t_ref, float).copy())
+
+    def set_params(self, P: np.ndarray) -> None:
+        self.sa = self.sa._replace(P=np.ascontiguousarray(P, float))
+
+    @property
+    def P(self) -> np.ndarray:
+        return self.sa.P
+
+    # ------------------------------------------------------------------
+    def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
+        dx = np.zeros_like(x)
+        system_rhs(float(t), np.ascontiguousarray(x, float), dx, self.net.arrays, self.sa, self.buf)
+        self.stats["rhs"] += 1
+        return dx
+
+    def ports(self, t: float, x: np.ndarray):
+        """(v, i_conv, V_B, w) at (t, x): converter voltages and currents (conv pu)."""
+        from .system import _ports as _p  # noqa: PLW0406
+
+        _p(float(t), np.ascontiguousarray(x, float), self.net.arrays, self.sa, self.buf)
+        b = self.buf
+        return b.v.copy(), b.iconv.copy(), b.VB.copy(), b.w.copy()
+
+    def blocks(self, t: float, x: np.ndarray):
+        nc = int(self.sa.nc)
+        arrs = [np.zeros((nc, 2, 2)) for _ in range(5)]
+        system_blocks(float(t), np.ascontiguousarray(x, float), self.net.arrays, self.sa, self.buf,
+                      *arrs)
+        return arrs
+
+    # DAE form ----------------------------------------------------------
+    def dae_size(self) -> tuple[int, int]:
+        return self.nx, 2 * int(self.net.arrays.nB)
+
+    def dae_residual(self, t: float, z: np.ndarray) -> np.ndarray:
+        """F(t, z) of M z' = F: controller rhs with V_B taken from z, network residual."""
+        if self.sa.adj:
+            raise InputError("the DAE form is not available for the `network` gradient mode "
+                             "(its Jacobian is dense by construction); use jac_ode")
+        nx, ny = self.dae_size()
+        x, y = z[:nx], z[nx:]
+        VB = y[0::2] + 1j * y[1::2]
+        sa, a = self.sa, self.net.arrays
+        v = x[sa.off] + 1j * x[sa.off + 1]
+        from .network.algebraic import source_voltages
+
+        vs = np.zeros(len(a.v0), complex)
+        source_voltages(float(t), a, vs)
+        u = np.where(a.pcc_b >= 0, VB[np.maximum(a.pcc_b, 0)], vs[np.maximum(a.pcc_s, 0)]
+                     if len(vs) else 0)
+        iconv = a.yc * (v - u) * sa.scale
+        # controller part with these ports
+        dx = np.zeros(nx)
+        w = np.zeros(len(v), complex)
+        for gi in range(len(sa.codes)):
+            idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
+            ctl.dispatch_rhs(sa.codes[gi], x, dx, idx, sa.off, v, iconv, w, sa.P)
+        dx[np.repeat(sa.active == 0, 2)] = 0.0
+        G = self.net.Ybb @ VB + self.net.Ybs @ vs
+        Gc = np.zeros(ny // 2, complex)
+        on = a.pcc_b >= 0
+        np.add.at(Gc, a.pcc_b[on], -a.yc[on] * v[on])
+        G = G + Gc
+        out = np.zeros(nx + ny)
+        out[:nx] = dx
+        out[nx::2] = G.real
+        out[nx + 1::2] = G.imag
+        return out
+
+    def dae_state(self, t: float, x: np.ndarray) -> np.ndarray:
+        """z = [x, Re/Im V_B] consistent with x."""
+        _, _, VB, _ = self.ports(t, x)
+        y = np.empty(2 * len(VB))
+        y[0::2] = VB.real
+        y[1::2] = VB.imag
+        return np.concatenate([x, y])
+
+    def mass_matrix(self) -> sp.csr_matrix:
+        nx, ny = self.dae_size()
+        return sp.diags(np.concatenate([np.ones(nx), np.zeros(ny)])).tocsr()
+
+    def jac_dae(self, t: float, x: np.ndarray) -> sp.csr_matrix:
+        """Sparse dF/dz of the DAE at (t, x) (V_B consistent with x)."""
+        if self.sa.adj:
+            raise InputError("the sparse DAE Jacobian is not available for the `network` gradient "
+                             "mode (dense by construction); use jac_ode")
+        Fv, Fi, Fw, Gv, Gi = self.blocks(t, x)
+        self.stats["jac"] += 1
+        sa, a = self.sa, self.net.arrays
+        nx, ny = self.dae_size()
+        rows, cols, vals = [], [], []
+
+        def add(r0, c0, M):
+            for p in range(2):
+                for q in range(2):
+                    rows.append(r0 + p)
+                    cols.append(c0 + q)
+                    vals.append(M[p, q])
+
+        for k in range(int(sa.nc)):
+            o = sa.off[k]
+            s = sa.scale[k]
+            yk = a.yc[k]
+            add(o, o, Fv[k] + Fi[k] @ _real_block(s * yk))
+            jb = a.pcc_b[k]
+            if jb >= 0:
+                add(o, nx + 2 * jb, Fi[k] @ _real_block(-s * yk))
+                add(nx + 2 * jb, o, _real_block(-yk))
+        Ybb = self.net.Ybb.tocoo()
+        for r, c, yv in zip(Ybb.row, Ybb.col, Ybb.data):
+            add(nx + 2 * r, nx + 2 * c, _real_block(yv))
+        n = nx + ny
+        return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+
+    # ODE form ----------------------------------------------------------
+    def kron_T(self) -> np.ndarray:
+        """Dense T = d i_conv / d v (complex nc x nc): S (Y_CC - Y_CB Y_BB^-1 Y_BC)."""
+        if self._T is None:
+            a = self.net.arrays
+            nc = int(self.sa.nc)
+            if nc > 4000:
+                raise InputError(f"dense Kron-reduced map requested for {nc} converters (> 4000); "
+                                 "use the DAE Jacobian or the explicit solver")
+            yc = a.yc
+            Yr = np.diag(yc).astype(complex)
+            on = np.flatnonzero(a.pcc_b >= 0)
+            if len(on) and int(a.nB):
+                E = np.zeros((int(a.nB), len(on)), complex)
+                E[a.pcc_b[on], np.arange(len(on))] = yc[on]
+                Z = self.net.lu.solve(E)
+                Yr[np.ix_(on, on)] -= yc[on][:, None] * Z[a.pcc_b[on], :]
+            self._T = self.sa.scale[:, None] * Yr
+        return self._T
+
+    def jac_ode(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Dense df/dx with the network eliminated (2 states per converter)."""
+        Fv, Fi, Fw, Gv, Gi = self.blocks(t, x)
+        self.stats["jac"] += 1
+        T = self.kron_T()
+        nc = T.shape[0]
+        Tr = np.zeros((2 * nc, 2 * nc))
+        Tr[0::2, 0::2] = T.real
+        Tr[0::2, 1::2] = -T.imag
+        Tr[1::2, 0::2] = T.imag
+        Tr[1::2, 1::2] = T.real
+
+        def bd(B):
+            return sp.block_diag(list(B), format="csr")
+
+        J = bd(Fv).toarray() + bd(Fi) @ Tr
+        if self.sa.adj:
+            J = J + bd(Fw) @ (Tr.T @ (bd(Gv).toarray() + bd(Gi) @ Tr))
+        # states are 2 per converter in converter order for all current controllers
+        perm = np.concatenate([[self.sa.off[k], self.sa.off[k] + 1] for k in range(nc)])
+        Jx = np.zeros((self.nx, self.nx))
+        Jx[np.ix_(perm, perm)] = J
+        return Jx
+
+    # signals -----------------------------------------------------------
+    SIGNALS = ("v", "angle", "P", "Q", "f", "i", "H")
+    SIGNAL_UNITS = ("pu", "rad", "pu", "pu", "Hz", "pu", "pu")
+
+    def signals(self, ts: np.ndarray, X: np.ndarray) -> np.ndarray:
+        """Signals (nt, 7, nc) in converter pu; ``f`` is the absolute frequency in Hz."""
+        out = np.zeros((len(ts), len(self.SIGNALS), int(self.sa.nc)))
+        dx = np.zeros(self.nx)
+        if len(ts):
+            system_signals(np.ascontiguousarray(ts, float), np.ascontiguousarray(X, float),
+                           self.net.arrays, self.sa, self.buf, dx, out)
+        out[:, 4, :] = self.case.f0_hz + out[:, 4, :] / (2 * np.pi)
+        return out
+
+
+@nb.njit(cache=True, nogil=True)
+def rhs_kernel(t, x, dx, args):
+    """Solver-facing kernel f(t, x, dx, args) with args = (net, sa, buf)."""
+    system_rhs(t, x, dx, args[0], args[1], args[2])
