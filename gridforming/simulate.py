@@ -92,6 +92,7 @@ def simulate(
     system = System(case, controller, params, converter_params)
     system.load_state = case.loads.s.astype(complex).copy()
     slv = make_solver(solver, rtol, atol, **(solver_options or {}))
+    slv.reset()
     # events
     prim: list[Event] = []
     for ev in events:
@@ -123,7 +124,9 @@ def simulate(
     applied: list[dict] = []
     pending = [e for e in prim]
     if progress is None:
-        progress = True
+        import sys
+
+        progress = sys.stderr.isatty()
     bar = None
     if progress:
         try:

@@ -84,6 +84,9 @@ class Solver:
     def describe(self) -> dict:
         return {"name": self.name, "rtol": self.rtol, "atol": self.atol, **self.options}
 
+    def reset(self) -> None:
+        """Forget per-run state (step budgets); called at the start of a run."""
+
     def integrate(self, problem: Problem, t0: float, t1: float, x0: np.ndarray,
                   t_out: np.ndarray, h0: float = 0.0) -> SegmentResult:
         raise NotImplementedError

@@ -194,9 +194,15 @@ def dopri5_integrate(fun, args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, 
 class Dopri5(Solver):
     """Adaptive explicit Dormand-Prince 5(4), compiled (needs ``problem.kernel``).
 
-    Options: ``max_step`` (s, default: no limit), ``max_steps`` (per segment,
-    default 10_000_000), ``first_step`` (s, default: automatic).
+    Options: ``max_step`` (s, default: no limit), ``max_steps`` (budget over
+    all ``integrate`` calls since the last :meth:`reset`, default 10_000_000),
+    ``first_step`` (s, default: automatic).
     """
+
+    _used = 0
+
+    def reset(self) -> None:
+        self._used = 0
 
     name = "dopri5"
     OPTIONS = ("max_step", "max_steps", "first_step")
@@ -212,7 +218,8 @@ class Dopri5(Solver):
         status, t, x, h, nfill = dopri5_integrate(
             fun, args, float(t0), float(t1), np.ascontiguousarray(x0, float), t_out, X,
             self.rtol, self.atol, first, float(self.options.get("max_step", np.inf)),
-            int(self.options.get("max_steps", 10_000_000)), _A, _B, _C, _E, _P, cnt)
+            int(self.options.get("max_steps", 10_000_000)) - self._used, _A, _B, _C, _E, _P, cnt)
+        self._used += int(cnt[0])
         counters = {"steps": int(cnt[0]), "accepted": int(cnt[1]), "rejected": int(cnt[2]),
                     "rhs": int(cnt[3]), "jac": 0, "lu": 0}
         return SegmentResult(X[:nfill], int(nfill), float(t), x, int(status), float(h), counters,

@@ -40,7 +40,8 @@ class ScipySolver(Solver):
         if self.options.get("first_step"):
             kw["first_step"] = self.options["first_step"]
         t_out = np.asarray(t_out, float)
-        req = t_out[(t_out > t0) & (t_out <= t1)]
+        tol = 1e-12 * max(1.0, abs(t1))
+        req = np.minimum(t_out[(t_out > t0) & (t_out <= t1 + tol)], t1)
         t_eval = req if len(req) and req[-1] >= t1 else np.concatenate([req, [t1]])
         sol = solve_ivp(problem.rhs, (t0, t1), np.asarray(x0, float), method=self.method,
                         t_eval=t_eval, rtol=self.rtol, atol=self.atol, **kw)

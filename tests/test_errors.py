@@ -1,0 +1,142 @@
+"""Bad input: a clear error naming the element and the value (at least twelve kinds)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import gridforming as gf
+from gridforming.case import CaseBuilder
+from gridforming.errors import InputError, PowerFlowError, StoreError
+
+
+def small(**over):
+    b = CaseBuilder("small", 1.0, 50.0)
+    b.bus("1", 1.0).bus("2", 1.0).bus("3", 1.0)
+    b.line("l12", "1", "2", over.get("r", 0.01), over.get("x", 0.05))
+    b.line("l23", "2", "3", 0.01, 0.05)
+    b.load("ld3", "3", over.get("p_load", 0.3), 0.05)
+    b.source("grid", "1", 1.0, 0.01j)
+    b.converter("pv3", over.get("conv_bus", "3"), 1.0, complex(over.get("r_c", 0.0), 0.1),
+                p=over.get("p", 0.2), q=0.0)
+    return b
+
+
+def test_disconnected_network():
+    b = small()
+    b.bus("7", 1.0)
+    b.bus("8", 1.0)
+    b.line("l78", "7", "8", 0.01, 0.05)
+    with pytest.raises(InputError, match='disconnected network: bus "7"'):
+        gf.dispatch(b.build())
+
+
+@pytest.mark.parametrize("r,x,msg", [(-0.1, 0.05, 'branch "l12": r must be >= 0, got -0.1'),
+                                     (0.0, 0.0, 'branch "l12": impedance r \\+ jx must be nonzero')])
+def test_bad_branch_impedance(r, x, msg):
+    with pytest.raises(InputError, match=msg):
+        gf.dispatch(small(r=r, x=x).build())
+
+
+def test_negative_coupling_resistance():
+    with pytest.raises(InputError, match='converter "pv3": r_c must be >= 0, got -0.1'):
+        gf.dispatch(small(r_c=-0.1).build())
+
+
+def test_converter_on_missing_bus():
+    with pytest.raises(InputError, match='converter "pv3": bus "9" does not exist'):
+        small(conv_bus="9").build()
+
+
+def test_nan_setpoint():
+    with pytest.raises(InputError, match='converter "pv3": set-point p must be finite, got nan'):
+        gf.dispatch(small(p=float("nan")).build())
+    case = gf.dispatch(small().build())
+    with pytest.raises(InputError, match='converter "pv3": P_ref must be finite, got inf'):
+        gf.simulate(case, "ph-lvoc", converter_params={"pv3": {"P_ref": float("inf")}}, t_end=0.1)
+
+
+@pytest.mark.parametrize("name,val", [("alpha", 0.0), ("alpha", -1.0), ("eta", 0.0), ("eta", -2),
+                                      ("k", -1.0)])
+def test_nonpositive_gains(name, val):
+    case = gf.dispatch(small().build())
+    with pytest.raises(InputError, match=f'converter "pv3": {name} must be > 0, got {float(val)}'):
+        gf.System(case, "ph-lvoc", {name: val})
+
+
+def test_unknown_controller_and_parameter():
+    case = gf.dispatch(small().build())
+    with pytest.raises(InputError, match='unknown controller "vsm"'):
+        gf.System(case, "vsm")
+    with pytest.raises(InputError, match='unknown parameter "alpah"'):
+        gf.System(case, "ph-lvoc", {"alpah": 0.1})
+    with pytest.raises(InputError, match='unknown converter "pv9"'):
+        gf.System(case, "ph-lvoc", converter_params={"pv9": {"alpha": 1.0}})
+
+
+def test_unknown_elements_in_events():
+    case = gf.dispatch(small().build())
+    with pytest.raises(InputError, match='unknown converter "pv7"'):
+        gf.simulate(case, "dvoc", t_end=1.0, events=[gf.SetPoint(0.5, "pv7", P=0.1)])
+    with pytest.raises(InputError, match='unknown bus "42"'):
+        gf.simulate(case, "dvoc", t_end=1.0, events=[gf.BusFault(0.5, "42")])
+    with pytest.raises(InputError, match='unknown branch "l99"'):
+        gf.simulate(case, "dvoc", t_end=1.0, events=[gf.BranchTrip(0.5, "l99")])
+
+
+@pytest.mark.parametrize("t", [-0.1, 1.5, float("nan")])
+def test_event_outside_time_span(t):
+    case = gf.dispatch(small().build())
+    with pytest.raises(InputError, match="outside \\[0, t_end = 1.0\\]"):
+        gf.simulate(case, "dvoc", t_end=1.0, events=[gf.GridPhaseJump(t, 10.0)])
+
+
+def test_powerflow_does_not_converge():
+    with pytest.raises(PowerFlowError, match="did not converge.*pv3"):
+        gf.dispatch(small(p_load=80.0).build())
+
+
+def test_setpoint_without_operating_point():
+    case = gf.dispatch(small().build())
+    with pytest.raises(gf.SimulationError, match='converter "pv3": no operating point') as ei:
+        gf.simulate(case, "ph-lvoc", t_end=1.0, events=[gf.SetPoint(0.5, "pv3", P=50.0, Q=0.0)])
+    assert ei.value.run.t[-1] == pytest.approx(0.5)  # what was computed before is kept
+
+
+def test_duplicate_names():
+    b = small()
+    with pytest.raises(InputError, match='duplicate bus name "2"'):
+        b.bus("2", 1.0)
+    b = small()
+    b.converter("pv3", "2", 1.0, 0.1j)
+    with pytest.raises(InputError, match='duplicate converter name "pv3"'):
+        gf.dispatch(b.build())
+
+
+def test_store_errors(tmp_path):
+    case = gf.dispatch(small().build())
+    run = gf.simulate(case, "dvoc", t_end=0.05, run_id="a")
+    f = tmp_path / "runs.h5"
+    run.save(f)
+    with pytest.raises(StoreError, match='"zz"|zz'):
+        gf.open_run(f, "zz")
+    txt = tmp_path / "notes.h5"
+    txt.write_text("hello")
+    with pytest.raises(StoreError, match="not readable HDF5"):
+        gf.open_run(txt, "a")
+    import h5py
+
+    with h5py.File(tmp_path / "foreign.h5", "w") as h:
+        h["x"] = np.arange(3)
+    with pytest.raises(StoreError, match="not a gridforming run store"):
+        gf.open_run(tmp_path / "foreign.h5", "a")
+
+
+def test_bad_t_end_and_options():
+    case = gf.dispatch(small().build())
+    with pytest.raises(InputError, match="t_end must be"):
+        gf.simulate(case, "dvoc", t_end=-1.0)
+    with pytest.raises(InputError, match="unknown option"):
+        gf.simulate(case, "dvoc", t_end=1.0, solver_options={"max_stpes": 3})
+    with pytest.raises(InputError, match='unknown case "nope"'):
+        gf.load_case("nope")
