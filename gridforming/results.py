@@ -99,7 +99,7 @@ class Run:
         import pandas as pd
 
         cols, data = [], []
-        for q, nm in enumerate(self.signal_names):
+        for nm in self.signal_names:
             vals = self.signal(nm, unit=unit)
             for k, cn in enumerate(self.converters):
                 cols.append((nm, cn))

@@ -162,7 +162,8 @@ def simulate(
         if ev_times and ev_times[0] == 0.0:
             S[0] = system.signals(T[:1], X[:1])[0]  # post-event signals at t = 0
         bounds = [tb for tb in ev_times if tb > 0.0] + [float(t_end)]
-        chunk = float(t_end) / 50.0
+        # chunks only feed the progress bar (each restart costs a step-size ramp)
+        chunk = float(t_end) / 20.0 if bar is not None else np.inf
         for tb in bounds:
             while t < tb - 1e-15:
                 t1 = min(tb, t + chunk)
@@ -214,9 +215,9 @@ def simulate(
         controllers=list(system.controller_names),
         params=system.P.copy(),
         param_names={m.NAME: [p.name for p in m.PARAMS] for m in set(system.modules)},
-        t=T[:filled].copy(), x=X[:filled].copy(),
+        t=T[:filled], x=X[:filled],
         state_names=list(system.state_names), state_units=list(system.state_units),
-        signals=S[:filled].copy(),
+        signals=S[:filled],
         events=applied + [e.to_dict() for e in pending],
         solver=slv.describe(),
         stats=counters,

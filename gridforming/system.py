@@ -31,7 +31,7 @@ import scipy.sparse as sp
 from . import controllers as ctl
 from .case import Case
 from .errors import InputError
-from .network.algebraic import AlgebraicNetwork, NetworkState, net_adjoint, net_solve
+from .network.algebraic import AlgebraicNetwork, NetworkState, net_adjoint_fast, net_currents
 
 SysArrays = namedtuple(
     "SysArrays", ["nc", "off", "codes", "grp_ptr", "grp_idx", "P", "scale", "active", "adj"]
@@ -52,7 +52,7 @@ def _ports(t, x, net, sa, buf):
     for k in range(nc):
         o = sa.off[k]
         v[k] = x[o] + 1j * x[o + 1]
-    net_solve(t, v, net, buf.VB, buf.isys, buf.vs, buf.work)
+    net_currents(t, v, net, buf.VB, buf.isys, buf.vs)
     for k in range(nc):
         buf.iconv[k] = buf.isys[k] * sa.scale[k]
     if sa.adj:
@@ -61,7 +61,7 @@ def _ports(t, x, net, sa, buf):
             ctl.dispatch_cotangent(sa.codes[gi], x, idx, sa.off, v, buf.iconv, sa.P, buf.g)
         for k in range(nc):
             buf.h[k] = sa.scale[k] * np.conj(buf.g[k]) * sa.active[k]
-        net_adjoint(net, buf.h, buf.w, buf.tmp, buf.work)
+        net_adjoint_fast(net, buf.h, buf.w, buf.tmp)
         for k in range(nc):
             buf.w[k] = np.conj(buf.w[k])
     else:
@@ -239,12 +239,16 @@ class System:
         return dx
 
     def ports(self, t: float, x: np.ndarray):
-        """(v, i_conv, V_B, w) at (t, x): converter voltages and currents (conv pu)."""
-        from .system import _ports as _p  # noqa: PLW0406
+        """(v, i_conv, V_B, w) at (t, x): converter voltages and currents (conv pu).
 
-        _p(float(t), np.ascontiguousarray(x, float), self.net.arrays, self.sa, self.buf)
+        V_B (the eliminated node voltages, in :attr:`AlgebraicNetwork.B` order)
+        comes from the full solve; the compiled fast path keeps only the PCCs.
+        """
+        _ports(float(t), np.ascontiguousarray(x, float), self.net.arrays, self.sa, self.buf)
         b = self.buf
-        return b.v.copy(), b.iconv.copy(), b.VB.copy(), b.w.copy()
+        v = b.v.copy()
+        VB, _ = self.net.solve(v, float(t))
+        return v, b.iconv.copy(), VB, b.w.copy()
 
     def blocks(self, t: float, x: np.ndarray):
         nc = int(self.sa.nc)

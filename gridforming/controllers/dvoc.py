@@ -38,8 +38,8 @@ PARAMS = (
     Param("phi", "-", "quadratic", "amplitude regulation Phi", "quadratic|linear"),
 )
 
-C_ETA, C_AD, C_P, C_Q, C_V, C_KAPPA, C_PHI = range(7)
-NCOL = 7
+C_ETA, C_AD, C_P, C_Q, C_V, C_KAPPA, C_PHI, C_COS, C_SIN = range(9)
+NCOL = 9  # C_COS, C_SIN: cos/sin kappa, derived
 
 
 def setup(case, k: int, values: dict, dispatch_pq: complex, dispatch_v: complex) -> np.ndarray:
@@ -56,6 +56,8 @@ def setup(case, k: int, values: dict, dispatch_pq: complex, dispatch_v: complex)
     row[C_V] = abs(dispatch_v) if vals["v_ref"] is None else vals["v_ref"]
     row[C_KAPPA] = np.angle(case.converters.z[k]) if vals["kappa"] is None else vals["kappa"]
     row[C_PHI] = 0.0 if vals["phi"] == "quadratic" else 1.0
+    row[C_COS] = np.cos(row[C_KAPPA])
+    row[C_SIN] = np.sin(row[C_KAPPA])
     return row
 
 
@@ -71,7 +73,7 @@ def rhs(x, dx, idx, off, v, i, w, P):
         row = P[kk]
         vk = v[kk]
         vs = row[4]
-        rot = np.cos(row[5]) + 1j * np.sin(row[5])
+        rot = row[7] + 1j * row[8]
         f = row[0] * rot * ((row[2] - 1j * row[3]) * vk / (vs * vs) - i[kk])
         rho = abs(vk)
         if row[6] == 0.0:
@@ -95,8 +97,8 @@ def jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi):
         kk = idx[n]
         row = P[kk]
         vs = row[4]
-        c = row[0] * (np.cos(row[5]) + 1j * np.sin(row[5])) * (row[2] - 1j * row[3]) / (vs * vs)
-        e = row[0] * (np.cos(row[5]) + 1j * np.sin(row[5]))
+        e = row[0] * (row[7] + 1j * row[8])
+        c = e * (row[2] - 1j * row[3]) / (vs * vs)
         vx = v[kk].real
         vy = v[kk].imag
         rho = np.sqrt(vx * vx + vy * vy)

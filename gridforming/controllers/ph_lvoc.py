@@ -24,8 +24,12 @@ Gradient modes:
   network).
 
 Units: per unit on the converter rating; time in s, so eta and k are in
-1/s.  ``alpha`` is in pu; ``alpha_kVMW`` gives it in the paper's (kV, MW)
-units, converted with alpha_pu = alpha_kVMW * S_rated^2 / V_base^2
+1/s.  ``alpha`` is in pu, by default ``ALPHA_HAT |z_m|^2``: the paper's
+design (0.04 in (kV, MW) at its tie-line reactance 0.792 pu) carried to
+other model impedances so that alpha/|z_m|^2, the curvature the power
+terms add to H, is the paper's (for paper-smib it is exactly 0.04 kV,MW).
+``alpha_kVMW`` gives alpha in the paper's (kV, MW) units, converted with
+alpha_pu = alpha_kVMW * S_rated^2 / V_base^2
 (MODEL.md 1; the paper's alpha_cr = 0.0537 is about 4.06 pu).
 """
 
@@ -46,7 +50,8 @@ HAS_ENERGY = True
 PARAMS = (
     Param("eta", "1/s", 1.4, "gradient dissipation gain (Table II)", ">0"),
     Param("k", "1/s", 1.17, "radial dissipation gain (Table II)", ">0"),
-    Param("alpha", "pu (converter rating)", 3.0, "power-error weight of eq. (13)", ">0"),
+    Param("alpha", "pu (converter rating)", None,
+          "power-error weight of eq. (13) (default: ALPHA_HAT * |z_m|^2, the paper's design)", ">0"),
     Param("alpha_kVMW", "1/MW^2 * kV^2 (paper units)", None,
           "alpha in the paper's (kV, MW) units; overrides alpha", ">0"),
     Param("P_ref", "pu (converter rating)", None, "active-power set-point (default: dispatch)"),
@@ -56,6 +61,13 @@ PARAMS = (
     Param("zm_x", "pu (converter rating)", None, "model reactance of z_m (default: x_c)", ">=0"),
     Param("gradient", "-", "local", "gradient mode", "local|network"),
 )
+
+# The paper's design weight alpha = 0.04 (kV, MW) on its 6 MVA / 0.69 kV base is 3.0246 pu at a
+# tie-line reactance of 0.7918 pu.  With P, Q ~ 1/|z_m| the power terms of H scale as
+# alpha / |z_m|^2, so the default alpha keeps that ratio: alpha = ALPHA_HAT |z_m|^2.
+PAPER_ALPHA_PU = 0.04 * 6.0**2 / 0.69**2
+PAPER_X_PU = 2 * np.pi * 50 * 0.2e-3 / (0.69**2 / 6.0)
+ALPHA_HAT = PAPER_ALPHA_PU / PAPER_X_PU**2
 
 # columns of the runtime parameter row
 C_ETA, C_K, C_ALPHA, C_P, C_Q, C_RHO, C_ZR, C_ZX, C_MODE = range(9)
@@ -77,8 +89,10 @@ def setup(case, k: int, values: dict, dispatch_pq: complex, dispatch_v: complex)
         s = case.converters.s_mva[k]
         vb = case.buses.vn_kv[case.converters.bus[k]]
         row[C_ALPHA] = vals["alpha_kVMW"] * s**2 / vb**2
-    else:
+    elif vals["alpha"] is not None:
         row[C_ALPHA] = vals["alpha"]
+    else:
+        row[C_ALPHA] = np.nan  # set below from |z_m|
     row[C_P] = dispatch_pq.real if vals["P_ref"] is None else vals["P_ref"]
     row[C_Q] = dispatch_pq.imag if vals["Q_ref"] is None else vals["Q_ref"]
     row[C_RHO] = abs(dispatch_v) if vals["rho_ref"] is None else vals["rho_ref"]
@@ -86,6 +100,8 @@ def setup(case, k: int, values: dict, dispatch_pq: complex, dispatch_v: complex)
     row[C_ZX] = zc.imag if vals["zm_x"] is None else vals["zm_x"]
     if row[C_ZR] == 0 and row[C_ZX] == 0:
         raise InputError(f'converter "{name}": model impedance z_m must be nonzero, got 0')
+    if np.isnan(row[C_ALPHA]):
+        row[C_ALPHA] = ALPHA_HAT * (row[C_ZR] ** 2 + row[C_ZX] ** 2)
     row[C_MODE] = 0.0 if vals["gradient"] == "local" else 1.0
     return row
 

@@ -39,6 +39,7 @@ NetArrays = namedtuple(
     [
         "nB", "Lp", "Li", "Lx", "Up", "Ui", "Ux", "Ud", "perm_r", "perm_c",
         "pcc_b", "pcc_s", "yc", "bs_p", "bs_i", "bs_x", "v0", "mag", "phase", "dw", "t_ref",
+        "pcc_in", "pcc_out", "bsr_perm", "bs_col", "bs_val",
     ],
 )
 
@@ -135,6 +136,14 @@ class AlgebraicNetwork:
             phase=np.asarray(state.src_phase, float).copy(),
             dw=np.asarray(state.src_dw, float).copy(),
             t_ref=np.asarray(state.src_t_ref, float).copy(),
+            # permuted-space addressing for the fast path (no permutation passes)
+            pcc_in=np.where(posB[pcc] >= 0, perm_r[np.maximum(posB[pcc], 0)] if nB else -1,
+                            -1).astype(np.int64),
+            pcc_out=np.where(posB[pcc] >= 0, perm_c[np.maximum(posB[pcc], 0)] if nB else -1,
+                             -1).astype(np.int64),
+            bsr_perm=(perm_r[Ybs.tocoo().row] if nB else np.zeros(0, np.int64)).astype(np.int64),
+            bs_col=Ybs.tocoo().col.astype(np.int64),
+            bs_val=Ybs.tocoo().data.astype(complex),
         )
 
     # Python-level helpers (tests, Jacobians, diagnostics) -------------------
@@ -231,6 +240,92 @@ def lu_solve_t(net, b, work):
         z[j] = s
     for i in range(n):
         b[i] = z[net.perm_r[i]]
+
+
+@nb.njit(cache=True, nogil=True)
+def lu_tri(net, y):
+    """Triangular solves L U z = y in place, in SuperLU's permuted space."""
+    n = net.nB
+    Lp, Li, Lx = net.Lp, net.Li, net.Lx
+    for j in range(n):
+        yj = y[j]
+        if yj != 0:
+            for p in range(Lp[j], Lp[j + 1]):
+                y[Li[p]] -= Lx[p] * yj
+    Up, Ui, Ux, Ud = net.Up, net.Ui, net.Ux, net.Ud
+    for j in range(n - 1, -1, -1):
+        yj = y[j] / Ud[j]
+        y[j] = yj
+        if yj != 0:
+            for p in range(Up[j], Up[j + 1]):
+                y[Ui[p]] -= Ux[p] * yj
+
+
+@nb.njit(cache=True, nogil=True)
+def lu_tri_t(net, z):
+    """Triangular solves U^T L^T y = z in place, in SuperLU's permuted space."""
+    n = net.nB
+    Up, Ui, Ux, Ud = net.Up, net.Ui, net.Ux, net.Ud
+    for j in range(n):
+        s = z[j]
+        for p in range(Up[j], Up[j + 1]):
+            s -= Ux[p] * z[Ui[p]]
+        z[j] = s / Ud[j]
+    Lp, Li, Lx = net.Lp, net.Li, net.Lx
+    for j in range(n - 1, -1, -1):
+        s = z[j]
+        for p in range(Lp[j], Lp[j + 1]):
+            s -= Lx[p] * z[Li[p]]
+        z[j] = s
+
+
+@nb.njit(cache=True, nogil=True)
+def net_currents(t, v, net, y, ic, vs):
+    """Fast path of :func:`net_solve`: converter currents only (y: work, permuted space).
+
+    The right-hand side is assembled directly in SuperLU's row order and only
+    the PCC entries are read back, so no permutation pass is needed.
+    """
+    source_voltages(t, net, vs)
+    nB = net.nB
+    for j in range(nB):
+        y[j] = 0j
+    for p in range(len(net.bs_val)):
+        y[net.bsr_perm[p]] -= net.bs_val[p] * vs[net.bs_col[p]]
+    nc = len(v)
+    for k in range(nc):
+        jb = net.pcc_in[k]
+        if jb >= 0:
+            y[jb] += net.yc[k] * v[k]
+    if nB > 0:
+        lu_tri(net, y)
+    for k in range(nc):
+        jo = net.pcc_out[k]
+        if jo >= 0:
+            u = y[jo]
+        else:
+            u = vs[net.pcc_s[k]]
+        ic[k] = net.yc[k] * (v[k] - u)
+
+
+@nb.njit(cache=True, nogil=True)
+def net_adjoint_fast(net, h, w, z):
+    """Fast path of :func:`net_adjoint` (z: work of length nB)."""
+    nB = net.nB
+    for j in range(nB):
+        z[j] = 0j
+    nc = len(h)
+    for k in range(nc):
+        jo = net.pcc_out[k]
+        if jo >= 0:
+            z[jo] += net.yc[k] * h[k]
+    if nB > 0:
+        lu_tri_t(net, z)
+    for k in range(nc):
+        w[k] = net.yc[k] * h[k]
+        ji = net.pcc_in[k]
+        if ji >= 0:
+            w[k] -= net.yc[k] * z[ji]
 
 
 @nb.njit(cache=True, nogil=True)

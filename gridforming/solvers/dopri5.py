@@ -12,7 +12,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .base import Problem, SegmentResult, Solver, STATUS_TEXT
+from .base import STATUS_TEXT, Problem, SegmentResult, Solver
 
 _C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
 _A = np.array([
