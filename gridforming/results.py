@@ -5,7 +5,8 @@ stated): ``v`` |v| (pu), ``angle`` arg v (rad), ``P`` and ``Q`` at the
 converter voltage node (pu), ``f`` frequency f0 + (d arg v/dt)/(2 pi) (Hz,
 MODEL.md 1), ``i`` current magnitude (pu), ``H`` the controller's storage
 function (pu; NaN where the controller has none).  ``unit="phys"`` converts
-to kV (line-to-line RMS), rad, MW, Mvar, Hz, kA.
+to kV (line-to-line RMS), rad, MW, Mvar, Hz, kA; ``unit="sys"`` gives P, Q
+and i per unit on the case's system base.
 """
 
 from __future__ import annotations
@@ -67,12 +68,15 @@ class Run:
         """Signal ``name`` over time for one converter (1-D) or all ((nt, n_conv))."""
         if name not in self.signal_names:
             raise InputError(f'unknown signal "{name}" (known: {", ".join(self.signal_names)})')
-        if unit not in ("pu", "phys"):
-            raise InputError(f'unit must be "pu" or "phys", got {unit!r}')
+        if unit not in ("pu", "sys", "phys"):
+            raise InputError(f'unit must be "pu" (converter rating), "sys" (case base) or "phys", '
+                             f"got {unit!r}")
         q = self.signal_names.index(name)
         data = self.signals[:, q, :]
         if unit == "phys":
             data = data * self.phys_factor(name)[None, :]
+        elif unit == "sys" and name in ("P", "Q", "i"):
+            data = data * (self.case.converters.s_mva / self.case.s_base_mva)[None, :]
         return data[:, self._conv(converter)]
 
     def phys_factor(self, name: str) -> np.ndarray:

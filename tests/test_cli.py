@@ -1,0 +1,56 @@
+"""Command line: --help, exit codes, run/show/plot round trip."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import h5py
+import pytest
+
+from gridforming.cli import main
+
+
+@pytest.mark.parametrize("cmd", [[], ["run"], ["show"], ["plot"], ["cases"], ["demo"]])
+def test_help_everywhere(cmd, capsys):
+    with pytest.raises(SystemExit) as ei:
+        main([*cmd, "--help"])
+    assert ei.value.code == 0
+    assert "usage" in capsys.readouterr().out
+
+
+def test_run_show_plot(tmp_path, capsys):
+    out = tmp_path / "runs.h5"
+    code = main(["run", "paper-smib", "--controller", "ph-lvoc", "--param", "alpha_kVMW=0.04",
+                 "--event", "setpoint@0.5:converter=vsc,p_mw=2.5,q_mvar=0", "--t-end", "1.0",
+                 "--out", str(out), "--run-id", "r1", "--quiet"])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "saved run r1" in text
+    assert main(["show", str(out), "--run-id", "r1"]) == 0
+    assert "r1" in capsys.readouterr().out
+    assert main(["plot", str(out), "--out-dir", str(tmp_path / "figs")]) == 0
+    pngs = sorted((tmp_path / "figs").glob("*.png"))
+    assert len(pngs) == 2 and all(p.stat().st_size > 10_000 for p in pngs)
+
+
+def test_exit_codes(tmp_path, capsys):
+    out = tmp_path / "x.h5"
+    assert main(["run", "paper-smib", "--param", "alpah=1", "--t-end", "1", "--out", str(out)]) == 2
+    assert 'unknown parameter "alpah"' in capsys.readouterr().err
+    assert main(["run", "paper-smib", "--event", "phase@5:deg=10", "--t-end", "1",
+                 "--out", str(out)]) == 2
+    with h5py.File(tmp_path / "foreign.h5", "w") as h:
+        h["a"] = 1
+    assert main(["show", str(tmp_path / "foreign.h5")]) == 3
+    assert main(["run", "paper-smib", "--t-end", "1", "--out", str(out), "--solver", "dopri5",
+                 "--rtol", "0"]) == 2
+    with pytest.raises(SystemExit) as ei:  # argparse usage error
+        main(["run", "paper-smib", "--out", str(out)])
+    assert ei.value.code == 2
+
+
+def test_console_script_installed():
+    r = subprocess.run([sys.executable, "-m", "gridforming.cli", "cases"], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0 and "paper-smib" in r.stdout
