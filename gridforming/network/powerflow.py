@@ -63,6 +63,7 @@ def solve_powerflow(case: Case, *, tol: float = 1e-10, max_iter: int = 30) -> Di
             k = max(conv_in, key=lambda j: cv.s_mva[j])
             kind[nm.conv_node[k]] = 2
             V0[nm.conv_node[k]] = cv.vm[k] if cv.mode[k] == "pv" else 1.0
+    V0 = _shifted_start(case, nm, kind, V0)
     pv = np.flatnonzero(kind == 1)
     pq = np.flatnonzero(kind == 0)
     pvpq = np.concatenate([pv, pq])
@@ -128,6 +129,49 @@ def solve_powerflow(case: Case, *, tol: float = 1e-10, max_iter: int = 30) -> Di
         iterations=it,
         method="gridforming-newton",
     )
+
+
+def _shifted_start(case: Case, nm: NodeMap, kind: np.ndarray, V0: np.ndarray) -> np.ndarray:
+    """Flat start with the transformer phase shifts walked out from the slack nodes.
+
+    Across an ideal tap tau = t e^{j phi} (from side) the no-load voltage is
+    V_to = V_from / tau, so the angle drops by phi; a flat start that ignores
+    large shifts (30 or 150 degrees) can make Newton diverge.
+    """
+    from collections import deque
+
+    br = case.branches
+    on = br.in_service.astype(bool)
+    adj: dict[int, list[tuple[int, float]]] = {}
+    for f, t, ph, o in zip(br.f, br.t, br.shift, on):
+        if o:
+            adj.setdefault(int(f), []).append((int(t), -float(ph)))
+            adj.setdefault(int(t), []).append((int(f), float(ph)))
+    for k in range(nm.nc):  # converter internal node <-> PCC, no shift
+        a, b = int(nm.conv_node[k]), int(case.converters.bus[k])
+        adj.setdefault(a, []).append((b, 0.0))
+        adj.setdefault(b, []).append((a, 0.0))
+    for s in range(len(case.sources)):
+        a, b = int(nm.src_node[s]), int(case.sources.bus[s])
+        if a != b:
+            adj.setdefault(a, []).append((b, 0.0))
+            adj.setdefault(b, []).append((a, 0.0))
+    ang = np.full(nm.n, np.nan)
+    q: deque[int] = deque()
+    for node in np.flatnonzero(kind == 2):
+        ang[node] = np.angle(V0[node])
+        q.append(int(node))
+    while q:
+        a = q.popleft()
+        for b, dth in adj.get(a, []):
+            if np.isnan(ang[b]):
+                ang[b] = ang[a] + dth
+                q.append(b)
+    ang = np.where(np.isnan(ang), 0.0, ang)
+    fixed = kind == 2
+    out = np.abs(V0) * np.exp(1j * ang)
+    out[fixed] = V0[fixed]
+    return out
 
 
 def _node_name(case: Case, nm: NodeMap, node: int) -> str:
