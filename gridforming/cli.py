@@ -1,4 +1,4 @@
-"""Command line: ``gridforming {demo,run,cases,show,plot} ...`` (``--help`` on each).
+"""Command line: ``gridforming {demo,run,study,cases,show,plot} ...`` (``--help`` on each).
 
 Exit codes: 0 success, 1 simulation failed (partial run saved), 2 bad
 input or usage, 3 unreadable/foreign store or missing run.
@@ -150,6 +150,23 @@ def cmd_plot(args) -> int:
     return EXIT_OK
 
 
+STUDIES = {"paper-smib": "paper_smib.py"}
+
+
+def cmd_study(args) -> int:
+    """Run a study script from the repository's studies/ folder."""
+    import importlib.util
+
+    from .cases import NETWORKS_DIR
+
+    path = NETWORKS_DIR.parent / "studies" / STUDIES[args.name]
+    spec = importlib.util.spec_from_file_location(f"gridforming_studies.{path.stem}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    argv = ([] if args.out is None else ["--out", args.out]) + (["--quick"] if args.quick else [])
+    return int(mod.main(argv) or 0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .controllers import CONTROLLERS
     from .solvers import SOLVERS
@@ -187,6 +204,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--plot-dir", default=None, help="also write PNG figures here")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
+
+    st = sub.add_parser("study", help="run a study (paper reproduction, ...)",
+                        description="Run a study script from studies/.")
+    st.add_argument("name", choices=sorted(STUDIES))
+    st.add_argument("--out", default=None, help="output folder (default: the study's own)")
+    st.add_argument("--quick", action="store_true", help="reduced resolution")
+    st.set_defaults(func=cmd_study)
 
     c = sub.add_parser("cases", help="list built-in cases", description="List the built-in cases.")
     c.set_defaults(func=cmd_cases)
