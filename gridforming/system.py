@@ -32,6 +32,7 @@ from . import controllers as ctl
 from .case import Case
 from .errors import InputError
 from .network.algebraic import AlgebraicNetwork, NetworkState, net_adjoint_fast, net_currents
+from .solvers.dopri5 import dopri5_core, register_entry
 
 SysArrays = namedtuple(
     "SysArrays", ["nc", "off", "codes", "grp_ptr", "grp_idx", "P", "scale", "active", "adj"]
@@ -404,3 +405,14 @@ class System:
 def rhs_kernel(t, x, dx, args):
     """Solver-facing kernel f(t, x, dx, args) with args = (net, sa, buf)."""
     system_rhs(t, x, dx, args[0], args[1], args[2])
+
+
+@nb.njit(cache=True, nogil=True)
+def _dopri5_system(args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps, A, B, C, E, P,
+                   counters):
+    """DOPRI5 bound to :func:`rhs_kernel` (cached; see solvers.dopri5.register_entry)."""
+    return dopri5_core(rhs_kernel, args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps,
+                       A, B, C, E, P, counters)
+
+
+register_entry(rhs_kernel, _dopri5_system)

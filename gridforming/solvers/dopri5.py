@@ -48,12 +48,15 @@ def _norm(e, x, xn, rtol, atol):
     return np.sqrt(s / max(n, 1))
 
 
-@nb.njit(cache=True, nogil=True)
-def dopri5_integrate(fun, args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps,
-                     A, B, C, E, P, counters):
+@nb.njit(nogil=True, inline="always")
+def dopri5_core(fun, args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps,
+                A, B, C, E, P, counters):
     """Integrate over [t0, t1]; fill X_out at t_out (sorted, in (t0, t1]).
 
     Returns (status, t, x, h, n_filled).  counters: [steps, accepted, rejected, rhs].
+    Inlined into its callers: a cached entry point that names its kernel as a
+    global (see :func:`register_entry`) caches the whole loop; numba cannot
+    cache a function that receives another compiled function as an argument.
     """
     n = len(x0)
     x = x0.copy()
@@ -191,6 +194,22 @@ def dopri5_integrate(fun, args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, 
     return status, t, x, h, jout
 
 
+@nb.njit(nogil=True)
+def dopri5_integrate(fun, args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps,
+                     A, B, C, E, P, counters):
+    """Generic entry for any kernel ``fun(t, x, dx, args)`` (compiled per process, not cached)."""
+    return dopri5_core(fun, args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps,
+                       A, B, C, E, P, counters)
+
+
+_ENTRIES: dict = {}
+
+
+def register_entry(fun, entry) -> None:
+    """Register a cached entry ``entry(args, t0, ...)`` = dopri5_core bound to kernel ``fun``."""
+    _ENTRIES[fun] = entry
+
+
 class Dopri5(Solver):
     """Adaptive explicit Dormand-Prince 5(4), compiled (needs ``problem.kernel``).
 
@@ -215,10 +234,14 @@ class Dopri5(Solver):
         X = np.zeros((len(t_out), len(x0)))
         cnt = np.zeros(4, np.int64)
         first = float(self.options.get("first_step", 0.0) or h0)
-        status, t, x, h, nfill = dopri5_integrate(
-            fun, args, float(t0), float(t1), np.ascontiguousarray(x0, float), t_out, X,
-            self.rtol, self.atol, first, float(self.options.get("max_step", np.inf)),
-            int(self.options.get("max_steps", 10_000_000)) - self._used, _A, _B, _C, _E, _P, cnt)
+        rest = (float(t0), float(t1), np.ascontiguousarray(x0, float), t_out, X,
+                self.rtol, self.atol, first, float(self.options.get("max_step", np.inf)),
+                int(self.options.get("max_steps", 10_000_000)) - self._used, _A, _B, _C, _E, _P, cnt)
+        entry = _ENTRIES.get(fun)
+        if entry is not None:
+            status, t, x, h, nfill = entry(args, *rest)
+        else:
+            status, t, x, h, nfill = dopri5_integrate(fun, args, *rest)
         self._used += int(cnt[0])
         counters = {"steps": int(cnt[0]), "accepted": int(cnt[1]), "rejected": int(cnt[2]),
                     "rhs": int(cnt[3]), "jac": 0, "lu": 0}

@@ -1,0 +1,430 @@
+"""Build a :class:`~gridforming.case.Case` from a networkx graph (MODEL.md sections 2 and 4).
+
+Every node of the graph is a bus named ``str(node)``; every edge is a series
+branch (pi-model line or two-winding transformer).  A node may host one
+element (converter, load or Thevenin source) given by its ``kind``, and/or a
+list of elements in its ``elements`` attribute.  The case is dispatched with
+the platform's own Newton power flow (:func:`gridforming.network.powerflow.dispatch`).
+
+System base
+-----------
+``s_base_mva`` (argument) or else ``G.graph["s_base_mva"]`` or else 1 MVA.  The
+voltage base of every bus is its nominal voltage ``vn_kv``.  All "pu" values
+below are on the system base unless stated otherwise.
+
+Node attributes
+---------------
+==============  =========================================================  =============
+attribute       meaning                                                    default
+==============  =========================================================  =============
+``kind``        ``"bus"``, ``"converter"``, ``"load"`` or ``"source"``     ``"bus"``
+``vn_kv``       nominal line-to-line voltage of the bus, kV                ``G.graph["vn_kv"]``
+                                                                           (else error)
+``elements``    optional list of element dicts, each with its own          none
+                ``kind`` (converter/load/source), optional ``name`` and
+                the attributes below; hosted by this node
+==============  =========================================================  =============
+
+Converter (``kind="converter"``).  Set-points are at the converter's internal
+voltage node, behind its coupling impedance ``z_c = r_c + j x_c``:
+
+==============  =========================================================  =============
+``s_mva``       rating, MVA (required, > 0)                                --
+``mode``        power-flow type: ``"pq"`` (P, Q given), ``"pv"``           ``"pq"``, or
+                (P, \\|v\\| given) or ``"slack"`` (\\|v\\| given, angle 0)     ``"pv"`` if
+                                                                           ``vm_pu`` given
+``p_mw``        active power set-point, MW (generator convention)          0
+``q_mvar``      reactive power set-point, Mvar (ignored in mode pv)        0
+``vm_pu``       internal voltage magnitude, pu of the bus kV base          1.0
+                (modes pv and slack)
+``r_c``         coupling resistance, pu on the converter rating            0.005
+``x_c``         coupling reactance, pu on the converter rating             0.10
+==============  =========================================================  =============
+
+Load (``kind="load"``): ``p_mw`` (MW, default 0) and ``q_mvar`` (Mvar, default 0)
+drawn at the dispatch; in the simulation a load is the constant impedance
+drawing that power at its dispatch voltage.
+
+Source (``kind="source"``, a Thevenin grid): internal voltage
+``vm_pu * exp(j va_deg)`` (defaults 1.0 pu, 0 deg) behind ``z_th``, given by
+exactly one of
+
+* ``scr`` (short-circuit ratio) and ``xr`` (X/R, default 10) relative to
+  ``s_ref_mva`` (MVA, default: the system base): short-circuit power
+  ``S_sc = scr * s_ref_mva``, ``|z_th| = S_base / S_sc`` pu,
+  ``r_th = |z_th| / sqrt(1 + xr^2)``, ``x_th = xr * r_th``;
+* ``r_th``, ``x_th``: pu on the system base;
+* neither: an ideal source (``z_th = 0``) that fixes its bus voltage.
+
+Graph-level elements: ``G.graph["elements"]`` may hold element dicts with a
+``bus`` key (the hosting node, must be a node of the graph) besides ``kind``
+and ``name``.  Default element names: the node-level element is named
+``str(node)``, the ``j``-th entry of a node's list ``"{node}/{kind}{j}"``, the
+``j``-th graph-level element ``"{kind}{j}"``.  Element names must be unique per
+kind (buses, converters, loads, sources, branches each have their own names).
+
+Edge attributes
+---------------
+==============  =========================================================  =============
+``r``, ``x``    series resistance and reactance, ohm (or pu, see unit)     0 (both 0 is
+                                                                           an error)
+``b``           total charging susceptance, siemens (or pu)                0
+``unit``        ``"ohm"`` (r, x in ohm, b in S) or ``"pu"`` (system base)  importer's
+                                                                           ``edge_units``
+``kind``        ``"line"`` or ``"trafo"``                                  ``"trafo"`` if the
+                                                                           ends' vn_kv differ
+                                                                           or tap/shift set,
+                                                                           else ``"line"``
+``tap``         off-nominal ratio on the from side                         1.0
+``shift_deg``   phase shift, degrees                                       0.0
+``from_node``   the node on the tap (from) side                            first end as
+                                                                           networkx reports
+                                                                           it (``u`` of
+                                                                           ``(u, v)``)
+``in_service``  whether the branch is connected                            True
+``name``        branch name                                                ``"{u}-{v}"``
+                                                                           (``"{u}-{v}-{key}"``
+                                                                           in a multigraph)
+==============  =========================================================  =============
+
+Ohmic values are converted with the voltage base of the to-side bus
+(``Z_b = vn_kv_to^2 / S_base``): the pi model puts the ideal tap on the from
+side and the series impedance on the to side.  A line must join buses of one
+voltage level.  Undirected graphs do not keep the order in which an edge was
+added, so give ``from_node`` for a transformer with a tap or shift (and for an
+ohmic transformer between levels); a :class:`networkx.DiGraph` edge ``(u, v)``
+runs from ``u`` to ``v``.  ``MultiGraph`` parallel edges are supported.
+
+Errors
+------
+Every problem raises :class:`~gridforming.errors.InputError` naming the node,
+edge or element and the offending value; a power flow without a solution
+raises :class:`~gridforming.errors.PowerFlowError` (from the dispatch).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from ..case import Case, CaseBuilder
+from ..errors import InputError
+
+__all__ = ["from_networkx", "NODE_KINDS", "EDGE_KINDS"]
+
+NODE_KINDS = ("bus", "converter", "load", "source")
+ELEMENT_KINDS = ("converter", "load", "source")
+EDGE_KINDS = ("line", "trafo")
+EDGE_UNITS = ("ohm", "pu")
+
+R_C_DEFAULT = 0.005
+X_C_DEFAULT = 0.10
+XR_DEFAULT = 10.0
+
+_ELEMENT_ATTRS = {
+    "s_mva", "p_mw", "q_mvar", "vm_pu", "mode", "r_c", "x_c",
+    "va_deg", "scr", "xr", "s_ref_mva", "r_th", "x_th",
+}
+
+
+def from_networkx(
+    G: Any,
+    *,
+    name: str = "networkx",
+    s_base_mva: float | None = None,
+    f0_hz: float = 50.0,
+    dispatch: bool = True,
+    edge_units: str = "ohm",
+    description: str = "",
+) -> Case:
+    """Build (and by default dispatch) a :class:`Case` from a networkx graph.
+
+    Parameters
+    ----------
+    G:
+        ``networkx.Graph``, ``DiGraph``, ``MultiGraph`` or ``MultiDiGraph``
+        with the node and edge attributes documented in this module.
+    name:
+        Case name.
+    s_base_mva:
+        System base, MVA; default ``G.graph["s_base_mva"]`` or 1 MVA.
+    f0_hz:
+        Nominal frequency, Hz.
+    dispatch:
+        Run the platform's power flow and fill :attr:`Case.dispatch`
+        (otherwise the case is only validated).
+    edge_units:
+        ``"ohm"`` or ``"pu"``: the units of edge ``r``, ``x``, ``b`` when an
+        edge has no ``unit`` attribute.
+
+    Raises
+    ------
+    InputError
+        For invalid attributes, naming the element and the value.
+    PowerFlowError
+        If ``dispatch`` and the set-points admit no operating point.
+    """
+    graph_attrs: Mapping = getattr(G, "graph", None)
+    if graph_attrs is None or not hasattr(G, "nodes") or not hasattr(G, "edges"):
+        raise InputError(f"from_networkx: expected a networkx graph, got {type(G).__name__}")
+    if s_base_mva is None:
+        s_base_mva = graph_attrs.get("s_base_mva", 1.0)
+    s_base = _num(s_base_mva, f'case "{name}"', "s_base_mva")
+    if not s_base > 0:
+        raise InputError(f'case "{name}": s_base_mva must be > 0, got {s_base_mva}')
+    if edge_units not in EDGE_UNITS:
+        raise InputError(f"from_networkx: edge_units must be 'ohm' or 'pu', got {edge_units!r}")
+    if G.number_of_nodes() == 0:
+        raise InputError(f'case "{name}": the graph has no nodes')
+
+    b = CaseBuilder(name, s_base, f0_hz, description)
+
+    # ---- buses ---------------------------------------------------------
+    key_of: dict[str, Any] = {}
+    vn: dict[Any, float] = {}
+    default_vn = graph_attrs.get("vn_kv")
+    for node, attrs in G.nodes(data=True):
+        key = str(node)
+        if key in key_of:
+            raise InputError(
+                f'duplicate bus name "{key}": nodes {key_of[key]!r} and {node!r} '
+                "have the same str(); rename one of them"
+            )
+        key_of[key] = node
+        raw = attrs.get("vn_kv", default_vn)
+        if raw is None:
+            raise InputError(
+                f'node "{key}": vn_kv (nominal kV) missing and the graph has no default '
+                'G.graph["vn_kv"]'
+            )
+        v = _num(raw, f'node "{key}"', "vn_kv")
+        if not v > 0:
+            raise InputError(f'node "{key}": vn_kv must be > 0, got {raw}')
+        vn[node] = v
+        b.bus(key, v)
+
+    # ---- elements ------------------------------------------------------
+    for node, attrs in G.nodes(data=True):
+        key = str(node)
+        kind = attrs.get("kind", "bus")
+        if kind not in NODE_KINDS:
+            raise InputError(
+                f'node "{key}": unknown kind {kind!r} (expected one of {", ".join(NODE_KINDS)})'
+            )
+        if kind == "bus":
+            stray = sorted(_ELEMENT_ATTRS.intersection(attrs))
+            if stray:
+                raise InputError(
+                    f'node "{key}": element attribute(s) {", ".join(stray)} given but kind is '
+                    '"bus"; set kind to "converter", "load" or "source"'
+                )
+        else:
+            _add_element(b, kind, key, key, attrs, s_base)
+        extra = attrs.get("elements")
+        if extra is None:
+            continue
+        if isinstance(extra, Mapping) or not isinstance(extra, list | tuple):
+            raise InputError(f'node "{key}": elements must be a list of dicts, got {extra!r}')
+        for j, el in enumerate(extra):
+            if not isinstance(el, Mapping):
+                raise InputError(f'node "{key}": elements[{j}] must be a dict, got {el!r}')
+            ek = el.get("kind")
+            if ek not in ELEMENT_KINDS:
+                raise InputError(
+                    f'node "{key}": elements[{j}] has unknown kind {ek!r} '
+                    f'(expected one of {", ".join(ELEMENT_KINDS)})'
+                )
+            if "bus" in el and el["bus"] != node:
+                raise InputError(
+                    f'node "{key}": elements[{j}] names bus {el["bus"]!r}; an element of a '
+                    'node\'s list sits at that node (use G.graph["elements"] for others)'
+                )
+            ename = str(el.get("name", f"{key}/{ek}{j}"))
+            _add_element(b, ek, ename, key, el, s_base)
+    gel = graph_attrs.get("elements")
+    if gel is not None:
+        if isinstance(gel, Mapping) or not isinstance(gel, list | tuple):
+            raise InputError(f'G.graph["elements"] must be a list of dicts, got {gel!r}')
+        for j, el in enumerate(gel):
+            if not isinstance(el, Mapping):
+                raise InputError(f'G.graph["elements"][{j}] must be a dict, got {el!r}')
+            ek = el.get("kind")
+            if ek not in ELEMENT_KINDS:
+                raise InputError(
+                    f'G.graph["elements"][{j}] has unknown kind {ek!r} '
+                    f'(expected one of {", ".join(ELEMENT_KINDS)})'
+                )
+            ename = str(el.get("name", f"{ek}{j}"))
+            if "bus" not in el:
+                raise InputError(f'{ek} "{ename}": no bus given (key "bus")')
+            bus = el["bus"]
+            if not _has_node(G, bus) or key_of.get(str(bus)) != bus:
+                raise InputError(f'{ek} "{ename}": bus {bus!r} is not a node of the graph')
+            _add_element(b, ek, ename, str(bus), el, s_base)
+
+    # ---- branches ------------------------------------------------------
+    multi = G.is_multigraph()
+    edges = G.edges(keys=True, data=True) if multi else G.edges(data=True)
+    for e in edges:
+        if multi:
+            u, v, k, attrs = e
+            default_name = f"{u}-{v}-{k}"
+        else:
+            u, v, attrs = e
+            default_name = f"{u}-{v}"
+        ename = str(attrs.get("name", default_name))
+        who = f'edge "{ename}"'
+        if u == v:
+            raise InputError(f'{who}: connects node "{u}" to itself')
+        if "from_node" in attrs:
+            fn = attrs["from_node"]
+            if fn == u:
+                pass
+            elif fn == v:
+                u, v = v, u
+            else:
+                raise InputError(f"{who}: from_node {fn!r} is neither end ({u!r}, {v!r})")
+        unit = attrs.get("unit", edge_units)
+        if unit not in EDGE_UNITS:
+            raise InputError(f"{who}: unit must be 'ohm' or 'pu', got {unit!r}")
+        r = _num(attrs.get("r", 0.0), who, "r")
+        x = _num(attrs.get("x", 0.0), who, "x")
+        bsh = _num(attrs.get("b", 0.0), who, "b")
+        tap = _num(attrs.get("tap", 1.0), who, "tap")
+        shift = _num(attrs.get("shift_deg", 0.0), who, "shift_deg")
+        for fld, val in (("r", r), ("x", x), ("b", bsh), ("tap", tap), ("shift_deg", shift)):
+            if not math.isfinite(val):
+                raise InputError(f"{who}: {fld} must be finite, got {val}")
+        u_txt = "ohm" if unit == "ohm" else "pu"
+        if r < 0:
+            raise InputError(f"{who}: r must be >= 0, got {r} {u_txt}")
+        if r == 0 and x == 0:
+            raise InputError(f"{who}: zero impedance (r = x = 0); give r and/or x")
+        if not tap > 0:
+            raise InputError(f"{who}: tap must be > 0, got {tap}")
+        same_level = vn[u] == vn[v]
+        kind = attrs.get("kind")
+        if kind is None:
+            kind = "line" if same_level and tap == 1.0 and shift == 0.0 else "trafo"
+        if kind not in EDGE_KINDS:
+            raise InputError(f"{who}: unknown kind {kind!r} (expected 'line' or 'trafo')")
+        if kind == "line" and not same_level:
+            raise InputError(
+                f'{who}: a line joins "{u}" ({vn[u]:g} kV) and "{v}" ({vn[v]:g} kV); '
+                "use kind='trafo' between voltage levels"
+            )
+        if kind == "line" and x < 0:
+            raise InputError(f"{who}: x must be >= 0 for a line, got {x} {u_txt}")
+        if unit == "ohm":
+            zb = vn[v] ** 2 / s_base
+            r, x, bsh = r / zb, x / zb, bsh * zb
+        b.line(ename, str(u), str(v), r, x, bsh, tap, math.radians(shift), kind,
+               _bool(attrs.get("in_service", True), who, "in_service"))
+
+    case = b.build()
+    case.meta["importer"] = "networkx"
+    if dispatch:
+        from ..network.powerflow import dispatch as _dispatch
+
+        return _dispatch(case)
+    return case.validate()
+
+
+# ----------------------------------------------------------------------
+def _add_element(b: CaseBuilder, kind: str, ename: str, bus: str, a: Mapping, s_base: float):
+    who = f'{kind} "{ename}"'
+    if kind == "load":
+        p = _finite(a.get("p_mw", 0.0), who, "p_mw")
+        q = _finite(a.get("q_mvar", 0.0), who, "q_mvar")
+        b.load(ename, bus, p / s_base, q / s_base)
+    elif kind == "source":
+        vm = _finite(a.get("vm_pu", 1.0), who, "vm_pu")
+        if not vm > 0:
+            raise InputError(f"{who}: vm_pu must be > 0, got {vm}")
+        va = _finite(a.get("va_deg", 0.0), who, "va_deg")
+        has_scr = a.get("scr") is not None
+        has_z = a.get("r_th") is not None or a.get("x_th") is not None
+        if has_scr and has_z:
+            raise InputError(f"{who}: give either scr (+ xr) or r_th/x_th, not both")
+        if has_scr:
+            scr = _finite(a["scr"], who, "scr")
+            if not scr > 0:
+                raise InputError(f"{who}: scr must be > 0, got {scr}")
+            xr = _num(a.get("xr", XR_DEFAULT), who, "xr")
+            if not (xr >= 0) or math.isnan(xr):
+                raise InputError(f"{who}: xr must be >= 0, got {xr}")
+            s_ref = _finite(a.get("s_ref_mva", s_base), who, "s_ref_mva")
+            if not s_ref > 0:
+                raise InputError(f"{who}: s_ref_mva must be > 0, got {s_ref}")
+            zmag = s_base / (scr * s_ref)
+            if math.isinf(xr):
+                z = 1j * zmag
+            else:
+                r = zmag / math.sqrt(1.0 + xr * xr)
+                z = complex(r, xr * r)
+        elif has_z:
+            r = _finite(a.get("r_th", 0.0) or 0.0, who, "r_th")
+            x = _finite(a.get("x_th", 0.0) or 0.0, who, "x_th")
+            if r < 0:
+                raise InputError(f"{who}: r_th must be >= 0, got {r}")
+            z = complex(r, x)
+        else:
+            z = 0j
+        b.source(ename, bus, v=vm * np.exp(1j * math.radians(va)), z=z)
+    else:  # converter
+        if a.get("s_mva") is None:
+            raise InputError(f"{who}: s_mva (rating, MVA) missing")
+        s_mva = _finite(a["s_mva"], who, "s_mva")
+        if not s_mva > 0:
+            raise InputError(f"{who}: s_mva must be > 0, got {s_mva}")
+        has_vm = a.get("vm_pu") is not None
+        mode = a.get("mode", "pv" if has_vm else "pq")
+        if mode not in ("pq", "pv", "slack"):
+            raise InputError(f"{who}: mode must be 'pq', 'pv' or 'slack', got {mode!r}")
+        p = _finite(a.get("p_mw", 0.0), who, "p_mw")
+        q = _finite(a.get("q_mvar", 0.0), who, "q_mvar")
+        vm = _finite(a.get("vm_pu", 1.0), who, "vm_pu")
+        if mode != "pq" and not vm > 0:
+            raise InputError(f"{who}: vm_pu must be > 0, got {vm}")
+        r_c = _finite(a.get("r_c", R_C_DEFAULT), who, "r_c")
+        x_c = _finite(a.get("x_c", X_C_DEFAULT), who, "x_c")
+        if r_c < 0:
+            raise InputError(f"{who}: r_c must be >= 0, got {r_c}")
+        if x_c < 0:
+            raise InputError(f"{who}: x_c must be >= 0, got {x_c}")
+        if r_c == 0 and x_c == 0:
+            raise InputError(f"{who}: zero coupling impedance (r_c = x_c = 0)")
+        b.converter(ename, bus, s_mva, complex(r_c, x_c), p=p / s_base, q=q / s_base, vm=vm,
+                    mode=mode)
+
+
+def _num(val, who: str, field: str) -> float:
+    if isinstance(val, bool):
+        raise InputError(f"{who}: {field} must be a number, got {val!r}")
+    try:
+        return float(val)
+    except (TypeError, ValueError):
+        raise InputError(f"{who}: {field} must be a number, got {val!r}") from None
+
+
+def _finite(val, who: str, field: str) -> float:
+    x = _num(val, who, field)
+    if not math.isfinite(x):
+        raise InputError(f"{who}: {field} must be finite, got {val!r}")
+    return x
+
+
+def _bool(val, who: str, field: str) -> bool:
+    if isinstance(val, bool | np.bool_) or val in (0, 1):
+        return bool(val)
+    raise InputError(f"{who}: {field} must be True or False, got {val!r}")
+
+
+def _has_node(G, node) -> bool:
+    try:
+        return node in G
+    except TypeError:  # unhashable
+        return False
