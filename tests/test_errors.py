@@ -140,3 +140,14 @@ def test_bad_t_end_and_options():
         gf.simulate(case, "dvoc", t_end=1.0, solver_options={"max_stpes": 3})
     with pytest.raises(InputError, match='unknown case "nope"'):
         gf.load_case("nope")
+
+
+def test_overloaded_slack_rejected():
+    """An island whose slack converter would carry 4x its rating is not an acceptable dispatch."""
+    b = CaseBuilder("isl", 1.0, 50.0)
+    b.bus("1", 1.0).bus("2", 1.0)
+    b.line("l12", "1", "2", 0.001, 0.01)
+    b.load("ld2", "2", 4.0, 0.0)
+    b.converter("big", "1", 1.0, 0.01j, mode="slack")
+    with pytest.raises(PowerFlowError, match='converter "big" would deliver'):
+        gf.dispatch(b.build())

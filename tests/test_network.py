@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import scipy.sparse as sp
 
 from gridforming.network.algebraic import (
@@ -109,3 +110,21 @@ def test_powerflow_kirchhoff(rand_case):
     y = load_admittance(case, d.v_bus)
     assert np.allclose(np.conj(y) * np.abs(d.v_bus) ** 2, load, atol=1e-12)
     assert sp.issparse(Y)
+
+
+def test_source_output_includes_local_load():
+    """An ideal source's output covers the load on its own bus (balance over the whole case)."""
+    from gridforming.case import CaseBuilder
+    from gridforming.network.powerflow import dispatch
+
+    b = CaseBuilder("s", 1.0, 50.0)
+    b.bus("1", 1.0).bus("2", 1.0)
+    b.line("l", "1", "2", 0.01, 0.05)
+    b.source("g", "1", 1.0, 0.0)
+    b.load("l1", "1", 0.5, 0.1)
+    b.load("l2", "2", 0.2, 0.05)
+    b.converter("c", "2", 1.0, 0.1j, p=0.1, q=0.0)
+    d = dispatch(b.build()).dispatch
+    losses = 0.01 * abs((d.v_bus[0] - d.v_bus[1]) / (0.01 + 0.05j)) ** 2
+    assert d.s_src[0].real + d.s_conv[0].real == pytest.approx(0.7 + losses + 0.0, abs=1e-3)
+    assert d.s_src[0].real > 0.5  # the local load is included

@@ -121,14 +121,43 @@ def solve_powerflow(case: Case, *, tol: float = 1e-10, max_iter: int = 30) -> Di
             + _conv_setpoints(case)
         )
     Sinj = V * np.conj(Y @ V)
+    # a source's output: the injection at its node plus the loads there (ideal sources sit on a bus)
+    s_src = Sinj[nm.src_node].copy() if len(src) else np.zeros(0, complex)
+    if len(src) and len(case.loads):
+        load_at = np.zeros(nm.n, complex)
+        np.add.at(load_at, case.loads.bus, case.loads.s)
+        s_src = s_src + load_at[nm.src_node]
+    _check_plausible(case, nm, V, Sinj, max_iter)
     return Dispatch(
         v_bus=V[: nm.nb].copy(),
         v_conv=V[nm.conv_node].copy(),
         s_conv=Sinj[nm.conv_node].copy(),
-        s_src=Sinj[nm.src_node].copy() if len(src) else np.zeros(0, complex),
+        s_src=s_src,
         iterations=it,
         method="gridforming-newton",
     )
+
+
+MAX_CONVERTER_LOADING = 3.0  # |S| / rating above which a solution is rejected
+VOLTAGE_BAND = (0.5, 1.6)  # pu band outside which a solution is rejected
+
+
+def _check_plausible(case: Case, nm: NodeMap, V: np.ndarray, Sinj: np.ndarray, it: int) -> None:
+    """Reject converged but spurious solutions (Newton can land on far branches)."""
+    vm = np.abs(V[: nm.nb])
+    bad = np.flatnonzero((vm < VOLTAGE_BAND[0]) | (vm > VOLTAGE_BAND[1]))
+    if len(bad):
+        j = int(bad[np.argmax(np.abs(vm[bad] - 1))])
+        raise PowerFlowError(
+            f'dispatch power flow: bus "{case.buses.names[j]}" ends at |V| = {vm[j]:.3f} pu, outside '
+            f"{VOLTAGE_BAND}; no acceptable operating point for the set-points " + _conv_setpoints(case))
+    load = np.abs(Sinj[nm.conv_node]) * case.conv_scale()
+    k = int(np.argmax(load))
+    if load[k] > MAX_CONVERTER_LOADING:
+        raise PowerFlowError(
+            f'dispatch power flow: converter "{case.converters.names[k]}" would deliver |S| = '
+            f"{load[k]:.3g} times its rating ({case.converters.mode[k]} node); no acceptable operating "
+            "point for the set-points")
 
 
 def _shifted_start(case: Case, nm: NodeMap, kind: np.ndarray, V0: np.ndarray) -> np.ndarray:
