@@ -35,7 +35,7 @@ from .network.algebraic import AlgebraicNetwork, NetworkState, net_adjoint_fast,
 from .solvers.dopri5 import dopri5_core, register_entry
 
 SysArrays = namedtuple(
-    "SysArrays", ["nc", "off", "codes", "grp_ptr", "grp_idx", "P", "scale", "active", "adj"]
+    "SysArrays", ["nc", "off", "codes", "grp_ptr", "grp_idx", "P", "scale", "active", "adj", "n_off"]
 )
 Buf = namedtuple("Buf", ["v", "isys", "iconv", "w", "g", "h", "VB", "vs", "work", "tmp"])
 
@@ -45,7 +45,7 @@ def _buffers(nc: int, nB: int, ns: int) -> Buf:
     return Buf(c(nc), c(nc), c(nc), c(nc), c(nc), c(nc), c(nB), c(ns), c(nB), c(nB))
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def _ports(t, x, net, sa, buf):
     """Converter voltages, network solution, port currents (conv pu), adjoint gradient."""
     nc = sa.nc
@@ -53,9 +53,7 @@ def _ports(t, x, net, sa, buf):
     for k in range(nc):
         o = sa.off[k]
         v[k] = x[o] + 1j * x[o + 1]
-    net_currents(t, v, net, buf.VB, buf.isys, buf.vs)
-    for k in range(nc):
-        buf.iconv[k] = buf.isys[k] * sa.scale[k]
+    net_currents(t, v, net, buf.VB, buf.iconv, buf.vs)
     if sa.adj:
         for gi in range(len(sa.codes)):
             idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
@@ -65,9 +63,7 @@ def _ports(t, x, net, sa, buf):
         net_adjoint_fast(net, buf.h, buf.w, buf.tmp)
         for k in range(nc):
             buf.w[k] = np.conj(buf.w[k])
-    else:
-        for k in range(nc):
-            buf.w[k] = 0j
+    # without the adjoint, w stays at the zeros it was allocated with
 
 
 @nb.njit(cache=True, nogil=True)
@@ -77,11 +73,12 @@ def system_rhs(t, x, dx, net, sa, buf):
     for gi in range(len(sa.codes)):
         idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
         ctl.dispatch_rhs(sa.codes[gi], x, dx, idx, sa.off, buf.v, buf.iconv, buf.w, sa.P)
-    for k in range(sa.nc):
-        if sa.active[k] == 0.0:
-            o = sa.off[k]
-            dx[o] = 0.0
-            dx[o + 1] = 0.0
+    if sa.n_off > 0:
+        for k in range(sa.nc):
+            if sa.active[k] == 0.0:
+                o = sa.off[k]
+                dx[o] = 0.0
+                dx[o + 1] = 0.0
 
 
 @nb.njit(cache=True, nogil=True)
@@ -198,7 +195,7 @@ class System:
         self.state_units = [u for k in range(nc) for u in mods[k].STATE_UNITS]
         self.sa = SysArrays(nc=np.int64(nc), off=off, codes=codes.astype(np.int64), grp_ptr=grp_ptr,
                             grp_idx=grp_idx, P=P, scale=scale.astype(float),
-                            active=np.ones(nc), adj=bool(adj))
+                            active=np.ones(nc), adj=bool(adj), n_off=np.int64(0))
         self.net_state = net_state or initial_network_state(case)
         self.set_network(self.net_state)
         x0 = np.zeros(self.nx)
@@ -213,7 +210,8 @@ class System:
         """(Re)factorize the network for a topology/network state."""
         self.net_state = state
         self.net = AlgebraicNetwork(self.case, state)
-        self.sa = self.sa._replace(active=np.asarray(state.conv_on, float).copy())
+        active = np.asarray(state.conv_on, float).copy()
+        self.sa = self.sa._replace(active=active, n_off=np.int64(np.sum(active == 0.0)))
         a = self.net.arrays
         self.buf = _buffers(int(self.sa.nc), int(a.nB), len(a.v0))
         self._T = None

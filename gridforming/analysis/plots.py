@@ -37,6 +37,7 @@ KIND_STYLE = {
     "maximum": {"marker": "^", "color": "tab:purple", "ms": 9},
     "degenerate": {"marker": "s", "color": "tab:orange", "ms": 9},
 }
+TRAJ_COLORS = ("tab:blue", "tab:orange", "tab:purple", "tab:cyan", "tab:pink", "tab:olive")
 SIGNAL_LABELS = {
     "P": ("P", "MW"), "Q": ("Q", "Mvar"), "v": ("|v|", "kV"), "f": ("Δf", "Hz"),
     "angle": ("arg v", "deg"), "i": ("|i|", "kA"), "H": ("H", "pu"),
@@ -63,6 +64,11 @@ def alpha_label(model: SMIBEnergy) -> str:
     """'α = 0.04 kV²/MW² (3.025 pu)' for a model in either unit system."""
     ph, pu = model.to_phys(), model.to_pu()
     return f"α = {ph.alpha:.4g} kV²/MW² ({pu.alpha:.4g} pu)"
+
+
+def _cfmt(v, nd: int = 3) -> str:
+    """'a + jb' or 'a - jb' for a 2-vector."""
+    return f"{v[0]:.{nd}f} {'-' if v[1] < 0 else '+'} j{abs(v[1]):.{nd}f}"
 
 
 def _kv(model: SMIBEnergy) -> float:
@@ -101,7 +107,7 @@ def _log_colorbar(fig, mappable, ax, levels, label: str):
 
     lo, hi = np.log10(levels[0]), np.log10(levels[-1])
     ticks = 10.0 ** np.arange(np.ceil(lo), np.floor(hi) + 1)
-    cb = fig.colorbar(mappable, ax=ax, ticks=ticks, format=LogFormatterSciNotation())
+    cb = fig.colorbar(mappable, ax=ax, ticks=ticks, format=LogFormatterSciNotation(), shrink=0.85)
     cb.set_label(label)
     return cb
 
@@ -143,8 +149,8 @@ def plot_landscape(model: SMIBEnergy, part: str = "total", *, extent=(-1.1, 1.1,
     _log_colorbar(fig, cf, ax, levels, f"{part} energy [kV²] (log scale)")
     if mark_solutions:
         vh, vl = (s * _kv(model) for s in model.solutions())
-        ax.plot(*vh, "o", color="w", mec="k", ms=8, label=f"v_h = {vh[0]:.3f} + j{vh[1]:.3f} kV")
-        ax.plot(*vl, "s", color="w", mec="k", ms=7, label=f"v_l = {vl[0]:.5f} + j{vl[1]:.3f} kV")
+        ax.plot(*vh, "o", color="w", mec="k", ms=8, label=f"v_h = {_cfmt(vh)} kV")
+        ax.plot(*vl, "s", color="w", mec="k", ms=7, label=f"v_l = {_cfmt(vl, 5)} kV")
     for lab, pt in (marks or {}).items():
         ax.plot(*(np.asarray(pt, float) * _kv(model)), "X", color="tab:red", mec="k", ms=9, label=lab)
     if part in ("amplitude", "total"):
@@ -222,7 +228,7 @@ def plot_contours(model: SMIBEnergy, trajectories, stationary_points: Sequence[S
     s = _kv(model)
     X, Y, pts = _grid(model, extent, n)
     Z = model.H(pts) * s**2
-    fig, ax = plt.subplots(figsize=(8.2, 7.2))
+    fig, ax = plt.subplots(figsize=(8.4, 8.6))
     levels = _log_levels(Z, n_levels, zmin=max(float(np.min(Z[Z > 0])), 1e-5), zmax=float(np.max(Z)))
     from matplotlib.colors import LogNorm
 
@@ -233,10 +239,9 @@ def plot_contours(model: SMIBEnergy, trajectories, stationary_points: Sequence[S
         items = list(trajectories.items())
     else:
         items = [(f"trajectory {j + 1}", tr) for j, tr in enumerate(trajectories)]
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for j, (lab, tr) in enumerate(items):
         tr = np.asarray(tr, float) * s
-        c = colors[(j + 1) % len(colors)]
+        c = TRAJ_COLORS[j % len(TRAJ_COLORS)]
         ax.plot(tr[:, 0], tr[:, 1], "-", color=c, lw=2.0, label=lab)
         ax.plot(tr[0, 0], tr[0, 1], "o", mfc="none", mec=c, ms=9, mew=2)
         if len(tr) > 2:
@@ -252,7 +257,7 @@ def plot_contours(model: SMIBEnergy, trajectories, stationary_points: Sequence[S
     for p in stationary_points:
         st = KIND_STYLE.get(p.kind, KIND_STYLE["degenerate"])
         v = p.v * s
-        lab = f"{p.kind} ({v[0]:.3f} + j{v[1]:.3f} kV)"
+        lab = f"{p.kind} ({_cfmt(v)} kV)"
         ax.plot(*v, st["marker"], color=st["color"], mec="k", ms=st["ms"], zorder=5,
                 label=lab if (p.kind, tuple(np.round(v, 4))) not in seen else None)
         seen.add((p.kind, tuple(np.round(v, 4))))
@@ -262,7 +267,7 @@ def plot_contours(model: SMIBEnergy, trajectories, stationary_points: Sequence[S
     ax.set_aspect("equal")
     ax.set_xlabel("v_x [kV]")
     ax.set_ylabel("v_y [kV]")
-    ax.legend(loc="lower left", fontsize=7.5, framealpha=0.9)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2, fontsize=7.5, framealpha=0.9)
     ax.set_title(title or f"H contours and closed-loop trajectories (eq. 24); {alpha_label(model)}",
                  fontsize=10)
     fig.tight_layout()
@@ -291,7 +296,8 @@ def plot_time_response(runs, signals: Sequence[str] = ("P", "Q", "v", "f"), labe
 
     Signals (physical units): "P" [MW], "Q" [Mvar], "v" (|v|) [kV],
     "f" (plotted as Delta f = f - f0) [Hz], "angle" [deg], "i" [kA], "H" [pu].
-    ``refs``: {signal: (t, y)} reference curves drawn dashed (e.g. set-points).
+    ``refs``: {signal: (t, y) or (t, y, label)} reference curves drawn dashed
+    (e.g. set-points).  The run legend is shown in the first panel.
     Event instants of the first run are marked by dotted vertical lines.
     """
     plt = _plt()
@@ -316,11 +322,11 @@ def plot_time_response(runs, signals: Sequence[str] = ("P", "Q", "v", "f"), labe
                     y = y - run.case.f0_hz
             ax.plot(run.t, y, lw=1.4, label=lab)
         if refs and sig in refs:
-            tr, yr = refs[sig]
-            ax.plot(tr, yr, "k--", lw=1.0, label="reference")
+            tr, yr, *rl = refs[sig]
+            ax.plot(tr, yr, "k--", lw=1.0, label=rl[0] if rl else "reference")
         ax.set_ylabel(f"{name} [{unit}]")
         ax.grid(True, alpha=0.3)
-        if len(runs) > 1 or (refs and sig in refs):
+        if ax is axs[0] or (refs and sig in refs):
             ax.legend(loc="best", fontsize=7.5)
     times = sorted({float(e["t"]) for e in runs[0].events if float(e.get("t", 0)) > 0})
     for ax in axs:
@@ -329,8 +335,6 @@ def plot_time_response(runs, signals: Sequence[str] = ("P", "Q", "v", "f"), labe
     if t_range is not None:
         axs[-1].set_xlim(*t_range)
     axs[-1].set_xlabel("t [s]")
-    if len(runs) == 1 and not (refs and signals[0] in refs):
-        axs[0].legend([labels[0]], loc="best", fontsize=7.5)
     fig.suptitle(title or f"{runs[0].case.name}: {run_alpha_label(runs[0])}", fontsize=10)
     fig.tight_layout()
     _save(fig, path)

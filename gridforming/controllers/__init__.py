@@ -29,7 +29,7 @@ def get(name: str):
         ) from None
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def dispatch_rhs(code, x, dx, idx, off, v, i, w, P):
     if code == 0:
         ph_lvoc.rhs(x, dx, idx, off, v, i, w, P)

@@ -65,24 +65,32 @@ def needs_adjoint(row: np.ndarray) -> bool:
     return False
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def rhs(x, dx, idx, off, v, i, w, P):
+    # real arithmetic: f = eta e^{j kappa} ((p - j q) v / v*^2 - i) + alpha_d Phi v
     for n in range(len(idx)):
         kk = idx[n]
         o = off[kk]
         row = P[kk]
-        vk = v[kk]
+        vx = v[kk].real
+        vy = v[kk].imag
         vs = row[4]
-        rot = row[7] + 1j * row[8]
-        f = row[0] * rot * ((row[2] - 1j * row[3]) * vk / (vs * vs) - i[kk])
-        rho = abs(vk)
+        iv2 = 1.0 / (vs * vs)
+        p = row[2] * iv2
+        q = row[3] * iv2
+        # (p - jq) v - i
+        ax = p * vx + q * vy - i[kk].real
+        ay = p * vy - q * vx - i[kk].imag
+        ec = row[0] * row[7]
+        es = row[0] * row[8]
+        r2 = vx * vx + vy * vy
         if row[6] == 0.0:
-            phi = (vs * vs - rho * rho) / (vs * vs)
+            phi = 1.0 - r2 * iv2
         else:
-            phi = (vs - rho) / vs
-        f += row[1] * phi * vk
-        dx[o] = f.real
-        dx[o + 1] = f.imag
+            phi = 1.0 - np.sqrt(r2) / vs
+        ad = row[1] * phi
+        dx[o] = ec * ax - es * ay + ad * vx
+        dx[o + 1] = es * ax + ec * ay + ad * vy
 
 
 @nb.njit(cache=True, nogil=True)

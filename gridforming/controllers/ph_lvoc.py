@@ -141,7 +141,7 @@ def _local_pq(vx, vy, ix, iy, zr, zx):
     return P, Q, gPx, gPy, gQx, gQy, ux, uy, g, b
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def rhs(x, dx, idx, off, v, i, w, P):
     for n in range(len(idx)):
         kk = idx[n]

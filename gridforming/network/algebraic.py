@@ -39,7 +39,7 @@ NetArrays = namedtuple(
     [
         "nB", "Lp", "Li", "Lx", "Up", "Ui", "Ux", "Ud", "perm_r", "perm_c",
         "pcc_b", "pcc_s", "yc", "bs_p", "bs_i", "bs_x", "v0", "mag", "phase", "dw", "t_ref",
-        "pcc_in", "pcc_out", "bsr_perm", "bs_col", "bs_val",
+        "pcc_in", "pcc_out", "bsr_perm", "bs_col", "bs_val", "ycs",
     ],
 )
 
@@ -144,6 +144,8 @@ class AlgebraicNetwork:
             bsr_perm=(perm_r[Ybs.tocoo().row] if nB else np.zeros(0, np.int64)).astype(np.int64),
             bs_col=Ybs.tocoo().col.astype(np.int64),
             bs_val=Ybs.tocoo().data.astype(complex),
+            # y_c scaled to converter pu currents (S_base / S_rated): the fast path's output
+            ycs=np.asarray(yc * case.conv_scale(), complex),
         )
 
     # Python-level helpers (tests, Jacobians, diagnostics) -------------------
@@ -242,7 +244,7 @@ def lu_solve_t(net, b, work):
         b[i] = z[net.perm_r[i]]
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def lu_tri(net, y):
     """Triangular solves L U z = y in place, in SuperLU's permuted space."""
     n = net.nB
@@ -279,9 +281,10 @@ def lu_tri_t(net, z):
         z[j] = s
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def net_currents(t, v, net, y, ic, vs):
-    """Fast path of :func:`net_solve`: converter currents only (y: work, permuted space).
+    """Fast path of :func:`net_solve`: converter currents only, in pu of each converter's
+    rating (y: work, permuted space).
 
     The right-hand side is assembled directly in SuperLU's row order and only
     the PCC entries are read back, so no permutation pass is needed.
@@ -305,7 +308,7 @@ def net_currents(t, v, net, y, ic, vs):
             u = y[jo]
         else:
             u = vs[net.pcc_s[k]]
-        ic[k] = net.yc[k] * (v[k] - u)
+        ic[k] = net.ycs[k] * (v[k] - u)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -328,7 +331,7 @@ def net_adjoint_fast(net, h, w, z):
             w[k] -= net.yc[k] * z[ji]
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def source_voltages(t, net, vs):
     for s in range(len(net.v0)):
         ang = net.phase[s] + net.dw[s] * (t - net.t_ref[s])

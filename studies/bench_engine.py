@@ -1,0 +1,832 @@
+#!/usr/bin/env python
+"""Engine benchmark: wall time per simulated second on mesh(N), platform vs. plain numpy/scipy.
+
+For each N (``--sizes``) and controller (``--controllers``, default parameters)
+mesh(N) (``gridforming.load_case("mesh", n=N, seed=0)``) is simulated for
+``--t-end`` s with all loads stepped by +20 % at t = 0.2 s
+(``gridforming.LoadChange(0.2, scale=1.2)``), rtol 1e-6, atol 1e-8, output
+every 0.01 s, by
+
+(a) the platform: ``gridforming.simulate(..., solver="dopri5")`` (compiled
+    Dormand-Prince over the compiled right-hand side).  Reported: the whole
+    call, and its parts (solver integration, network factorizations,
+    signal evaluation, the rest = validation, parameter setup, events),
+    measured by wrapping the solver's ``integrate`` and ``System.set_network``
+    / ``System.signals`` from this script (the library is not changed);
+(b) a plain numpy + scipy implementation of the same equations written in
+    this file (class :class:`NumpyBaseline`): the network from the case
+    tables (``build_augmented`` + ``load_admittance`` for the matrices; the
+    elimination of the non-converter nodes by ``scipy.sparse.linalg.splu`` of
+    Y_BB here), vectorized right-hand sides of PH-LVOC (local gradient mode,
+    MODEL.md 3.1) and dVOC (MODEL.md 3.2, quadratic Phi) with the parameters
+    read from the platform's parameter matrix ``gridforming.System(case,
+    ctrl).P``, and ``scipy.integrate.solve_ivp(method="RK45")`` on the two
+    pieces [0, 0.2] and [0.2, t_end] with a re-factorization at the load step;
+(c) scipy BDF through the platform (``solver="bdf"``, with the analytic dense
+    Jacobian of the network-eliminated ODE), only up to ``--bdf-max-n``.
+
+Reported: seconds per simulated second, the ratios (b)/(a) and (c)/(a), the
+largest state difference between (a) and (b), (a) and (c) on the common output
+grid, numba compilation (cold and cached, in subprocesses), one right-hand side
+evaluation in ns per converter, the targets with PASS/MISS, and machine info.
+The table is written as JSON and Markdown to ``data/results/bench_engine/``.
+
+Times exclude one-time numba compilation (a warm-up run comes first); runs
+shorter than ``--repeat-below`` s are repeated (best of ``--repeats``).
+OpenBLAS is limited to ``--blas-threads`` threads (default 1, set before numpy
+is imported): with OpenBLAS' default two threads while another process kept
+the second core busy, SuperLU's factorization of Y_BB at N = 10000 was
+measured at 1.2 to 92 s instead of 0.15 s; ``--blas-check`` measures both
+settings in subprocesses (the slowdown only shows while the other core is busy).
+
+Run: ``python studies/bench_engine.py`` (about 2 minutes on 2 cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+_PRE = argparse.ArgumentParser(add_help=False)
+_PRE.add_argument("--blas-threads", default="1")
+_PRE.add_argument("--numba-cache-dir", default="platform")
+_BLAS_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+_PRE_NS = _PRE.parse_known_args()[0]
+if _PRE_NS.blas_threads != "default":
+    for _var in _BLAS_VARS:
+        os.environ[_var] = str(_PRE_NS.blas_threads)
+_FRESH_CACHE = None
+if _PRE_NS.numba_cache_dir == "fresh":
+    import tempfile as _tempfile
+
+    _FRESH_CACHE = _tempfile.mkdtemp(prefix="gf-bench-numba-")
+    os.environ["NUMBA_CACHE_DIR"] = _FRESH_CACHE
+elif _PRE_NS.numba_cache_dir != "platform":
+    os.environ["NUMBA_CACHE_DIR"] = _PRE_NS.numba_cache_dir
+
+import contextlib  # noqa: E402
+import importlib  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import shutil  # noqa: E402
+import subprocess  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+import scipy  # noqa: E402
+import scipy.sparse.linalg as spla  # noqa: E402
+from scipy.integrate import solve_ivp  # noqa: E402
+
+import gridforming as gf  # noqa: E402
+from gridforming.network.ybus import build_augmented, load_admittance  # noqa: E402
+from gridforming.system import _ports, system_rhs  # noqa: E402
+
+# the module (the package attribute ``gridforming.simulate`` is the function)
+gf_simulate = importlib.import_module("gridforming.simulate")
+
+REPO = Path(__file__).resolve().parents[1]
+OUT_DIR = REPO / "data" / "results" / "bench_engine"
+
+TARGET_SPEEDUP_N10 = 25.0  # platform at least 25x faster than (b) at N = 10
+TARGET_S_PER_S_N10000 = 0.5  # s wall per simulated second at N = 10000
+TARGET_RHS_NS = 50.0  # ns per converter for one RHS at N = 10000
+
+COMPILE_CMD = ("import gridforming as gf, time; t=time.time(); c=gf.load_case('mesh', n=10, seed=0); "
+               "gf.simulate(c,'ph-lvoc',t_end=0.01); gf.simulate(c,'dvoc',t_end=0.01); "
+               "print(time.time()-t)")
+
+BLAS_CHECK_CODE = """
+import time, gridforming as gf
+from gridforming.network.algebraic import AlgebraicNetwork, initial_network_state
+c = gf.load_case('mesh', n={n}, seed=0)
+st = initial_network_state(c)
+ts = []
+for _ in range(3):
+    t = time.perf_counter(); AlgebraicNetwork(c, st); ts.append(time.perf_counter() - t)
+print(min(ts), max(ts))
+"""
+
+
+# ---------------------------------------------------------------------------
+# machine load
+# ---------------------------------------------------------------------------
+
+
+class CpuMonitor:
+    """Average number of cores kept busy by *other* processes over an interval (Linux /proc/stat)."""
+
+    def __init__(self):
+        self.clk = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+        self.start()
+
+    @staticmethod
+    def _busy_jiffies():
+        try:
+            with open("/proc/stat") as fh:
+                f = [int(v) for v in fh.readline().split()[1:]]
+        except (OSError, ValueError):
+            return None
+        # user nice system idle iowait irq softirq steal ...
+        return f[0] + f[1] + f[2] + f[5] + f[6] + (f[7] if len(f) > 7 else 0)
+
+    @staticmethod
+    def _own_cpu():
+        t = os.times()
+        return t.user + t.system + t.children_user + t.children_system
+
+    def start(self):
+        self.w0 = time.perf_counter()
+        self.b0 = self._busy_jiffies()
+        self.o0 = self._own_cpu()
+
+    def other_cores(self) -> float | None:
+        b1 = self._busy_jiffies()
+        wall = time.perf_counter() - self.w0
+        if b1 is None or self.b0 is None or wall < 0.05:
+            return None
+        busy = (b1 - self.b0) / self.clk
+        own = self._own_cpu() - self.o0
+        return max(0.0, (busy - own) / wall)
+
+
+# ---------------------------------------------------------------------------
+# (a), (c): the platform, with a timing breakdown
+# ---------------------------------------------------------------------------
+
+
+class Probe:
+    def __init__(self):
+        self.integrate = 0.0
+        self.factor = 0.0
+        self.signals = 0.0
+        self.n_factor = 0
+
+
+@contextlib.contextmanager
+def instrumented(probe: Probe):
+    """Time the solver's ``integrate`` and System.set_network / .signals inside ``gf.simulate``."""
+    orig_make, orig_system = gf_simulate.make_solver, gf_simulate.System
+
+    def make_solver(*args, **kwargs):
+        slv = orig_make(*args, **kwargs)
+        inner = slv.integrate
+
+        def integrate(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return inner(*a, **k)
+            finally:
+                probe.integrate += time.perf_counter() - t0
+
+        slv.integrate = integrate
+        return slv
+
+    class TimedSystem(orig_system):
+        def set_network(self, state):
+            t0 = time.perf_counter()
+            try:
+                return super().set_network(state)
+            finally:
+                probe.factor += time.perf_counter() - t0
+                probe.n_factor += 1
+
+        def signals(self, ts, X):
+            t0 = time.perf_counter()
+            try:
+                return super().signals(ts, X)
+            finally:
+                probe.signals += time.perf_counter() - t0
+
+    gf_simulate.make_solver, gf_simulate.System = make_solver, TimedSystem
+    try:
+        yield probe
+    finally:
+        gf_simulate.make_solver, gf_simulate.System = orig_make, orig_system
+
+
+def run_platform(case, ctrl, solver, args):
+    probe = Probe()
+    with instrumented(probe):
+        t0 = time.perf_counter()
+        run = gf.simulate(case, ctrl, t_end=args.t_end, events=[gf.LoadChange(args.t_event,
+                                                                                scale=args.load_scale)],
+                          solver=solver, rtol=args.rtol, atol=args.atol, dt_out=args.dt_out,
+                          progress=False)
+        total = time.perf_counter() - t0
+    return {"total": total, "integrate": probe.integrate, "factor": probe.factor,
+            "n_factor": probe.n_factor, "signals": probe.signals,
+            "other": total - probe.integrate - probe.factor - probe.signals,
+            "wall_time_s": run.wall_time_s, "stats": dict(run.stats), "run": run}
+
+
+# ---------------------------------------------------------------------------
+# (b): plain numpy + scipy implementation of the same equations
+# ---------------------------------------------------------------------------
+
+
+class NumpyBaseline:
+    """Algebraic network + controller ODE, vectorized numpy, integrated by scipy RK45.
+
+    Network (MODEL.md 2.1): augmented nodes in ``build_augmented`` order (buses,
+    one internal node per converter, one per source with z != 0).  Converter
+    nodes C and fixed source nodes S stay, every other node B is eliminated:
+    Y_BB V_B = -Y_BC v - Y_BS v_S, i_k = y_c,k (v_k - V_pcc(k)) (system pu),
+    times S_base / S_rated,k for converter pu.  Loads are constant impedances
+    at the dispatch voltage; the load step scales them (and re-factorizes).
+
+    Controllers, with v the converter voltage (complex), i its current (conv pu):
+
+    * PH-LVOC local: u = v - z_m i; P + jQ = v conj((v - u)/z_m) = conj(y_m)(|v|^2 - v conj(u));
+      grad P = g (2v - u) - b j u, grad Q = -b (2v - u) - g j u (u fixed, y_m = g + jb, eq. 16
+      for a lossy z_m); grad H = (|v| - rho_ref) v/|v| + alpha (P~ grad P + Q~ grad Q);
+      dv/dt = -eta grad H - (k / (rho_ref |v|)) v (v . grad H)  (eq. 24).
+    * dVOC: dv/dt = eta e^{j kappa} ((p* - j q*) v / v*^2 - i) + alpha_d (v*^2 - |v|^2)/v*^2 v.
+    """
+
+    def __init__(self, case, controller: str, P: np.ndarray):
+        self.case = case
+        nb, nc = len(case.buses), case.n_conv
+        src = case.sources
+        self.C = nb + np.arange(nc)
+        s_nodes, nxt = [], nb + nc
+        for s in range(len(src)):
+            if src.z[s] == 0:
+                s_nodes.append(int(src.bus[s]))
+            else:
+                s_nodes.append(nxt)
+                nxt += 1
+        self.S = np.array(s_nodes, dtype=np.int64)
+        keep = np.zeros(nxt, bool)
+        keep[self.C] = True
+        keep[self.S] = True
+        self.B = np.flatnonzero(~keep)
+        posB = -np.ones(nxt, dtype=np.int64)
+        posB[self.B] = np.arange(len(self.B))
+        self.pcc = posB[case.converters.bus]
+        if np.any(self.pcc < 0):
+            raise ValueError("baseline: a converter PCC is a fixed-voltage bus (not supported here)")
+        scale = case.s_base_mva / case.converters.s_mva
+        yc = 1.0 / (case.converters.z * scale)  # z_c on the rating -> system pu
+        self.yc_conv = yc * scale  # i_conv = yc_conv (v - V_pcc)
+        self.vS = np.asarray(src.v, complex)  # magnitude 1, phase 0: the dispatch
+        self.y_load = load_admittance(case, case.dispatch.v_bus)
+        self.x0 = np.empty(2 * nc)
+        self.x0[0::2] = case.dispatch.v_conv.real
+        self.x0[1::2] = case.dispatch.v_conv.imag
+        self.ctrl = self._controller(controller, np.asarray(P, float))
+
+    @staticmethod
+    def _controller(name: str, P: np.ndarray):
+        if name == "ph-lvoc":
+            eta, kr, al, Pr, Qr, rr, zr, zx, mode = (P[:, j].copy() for j in range(9))
+            if np.any(mode != 0.0):
+                raise ValueError("baseline implements the local gradient mode only")
+            zm = zr + 1j * zx
+            ym = 1.0 / zm
+            g, b = ym.real, ym.imag
+            cr = kr / rr
+
+            def f(v, i):
+                u = v - zm * i
+                s = v * np.conj(ym * (v - u))
+                d = 2.0 * v - u
+                ju = 1j * u
+                gP = g * d - b * ju
+                gQ = -b * d - g * ju
+                rho = np.abs(v)
+                gH = (rho - rr) / rho * v + al * ((s.real - Pr) * gP + (s.imag - Qr) * gQ)
+                proj = v.real * gH.real + v.imag * gH.imag
+                return -eta * gH - (cr * proj / rho) * v
+
+            return f
+        if name == "dvoc":
+            eta, ad, pr, qr, vs, kappa, phi = (P[:, j].copy() for j in range(7))
+            if np.any(phi != 0.0):
+                raise ValueError("baseline implements the quadratic Phi only")
+            e = eta * np.exp(1j * kappa)
+            c = e * (pr - 1j * qr) / vs**2
+            vs2 = vs**2
+
+            def f(v, i):
+                r2 = v.real**2 + v.imag**2
+                return c * v - e * i + (ad * (vs2 - r2) / vs2) * v
+
+            return f
+        raise ValueError(f"baseline: no implementation of controller {name!r}")
+
+    def factorize(self, load_scale: float):
+        """(splu of Y_BB, Y_BC, -Y_BS v_S) for the loads scaled by ``load_scale``."""
+        Y = build_augmented(self.case, bus_shunt=self.y_load * load_scale).tocsr()
+        YB = Y[self.B]
+        lu = spla.splu(YB[:, self.B].tocsc())
+        Ybc = YB[:, self.C].tocsr()
+        b0 = -(YB[:, self.S] @ self.vS) if len(self.S) else np.zeros(len(self.B), complex)
+        return lu, Ybc, b0
+
+    def rhs(self, net):
+        lu, Ybc, b0 = net
+        pcc, yci, ctrl = self.pcc, self.yc_conv, self.ctrl
+
+        def f(t, x):
+            v = np.ascontiguousarray(x).view(np.complex128)
+            VB = lu.solve(b0 - Ybc @ v)
+            i = yci * (v - VB[pcc])
+            return ctrl(v, i).view(np.float64)
+
+        return f
+
+    def run(self, grid: np.ndarray, t_end: float, t_event: float, load_scale: float, rtol, atol):
+        t0 = time.perf_counter()
+        tf = 0.0
+        X = np.empty((len(grid), len(self.x0)))
+        X[0] = self.x0
+        x, t, filled, nfev = self.x0.copy(), 0.0, 1, 0
+        for t1, scale in ((t_event, 1.0), (t_end, load_scale)):
+            ta = time.perf_counter()
+            net = self.factorize(scale)
+            tf += time.perf_counter() - ta
+            sel = grid[(grid > t + 1e-12) & (grid <= t1 + 1e-12)]
+            t_eval = np.minimum(sel, t1)
+            if not len(t_eval) or t_eval[-1] < t1:
+                t_eval = np.append(t_eval, t1)
+            sol = solve_ivp(self.rhs(net), (t, t1), x, method="RK45", t_eval=t_eval, rtol=rtol,
+                            atol=atol)
+            if sol.status != 0:
+                raise RuntimeError(f"baseline RK45 failed: {sol.message}")
+            nfev += sol.nfev
+            X[filled:filled + len(sel)] = sol.y.T[:len(sel)]
+            filled += len(sel)
+            x, t = sol.y[:, -1].copy(), t1
+        total = time.perf_counter() - t0
+        return {"total": total, "factor": tf, "integrate": total - tf, "nfev": int(nfev),
+                "x": X[:filled]}
+
+
+# ---------------------------------------------------------------------------
+# helpers
+# ---------------------------------------------------------------------------
+
+
+def best_of(fn, repeats: int, below: float, min_time: float = 0.0, max_runs: int = 30):
+    """Best total of ``fn`` runs: one run if it took >= ``below`` s, else ``repeats`` runs, and more
+    (up to ``max_runs``) until ``min_time`` s were spent (very short runs are the noisiest)."""
+    t0 = time.perf_counter()
+    outs = [fn()]
+    if outs[0]["total"] < below:
+        while len(outs) < repeats or (time.perf_counter() - t0 < min_time and len(outs) < max_runs):
+            outs.append(fn())
+    best = min(outs, key=lambda o: o["total"])
+    tot = [o["total"] for o in outs]
+    best["repeats"] = len(outs)
+    best["spread"] = (max(tot) / min(tot) - 1.0) if len(tot) > 1 else 0.0
+    return best
+
+
+def time_calls(fn, target_s=0.15, repeats=7):
+    """Best time of one call of ``fn`` (s) over ``repeats`` batches of ~target_s."""
+    fn()
+    t0 = time.perf_counter()
+    fn()
+    one = max(time.perf_counter() - t0, 1e-7)
+    n = max(5, int(target_s / one))
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / n)
+    return best, n
+
+
+def max_diff(ta, Xa, tb, Xb) -> float:
+    """max |Xa - Xb| over the common output times."""
+    _, ia, ib = np.intersect1d(np.round(ta, 10), np.round(tb, 10), return_indices=True)
+    if not len(ia):
+        return float("nan")
+    return float(np.max(np.abs(Xa[ia] - Xb[ib])))
+
+
+def rhs_timing(case, ctrl: str) -> dict:
+    """One platform RHS evaluation (system_rhs), its network part (_ports), and the numpy RHS."""
+    n = case.n_conv
+    s = gf.System(case, ctrl)
+    x = s.x0.copy()
+    dx = np.zeros_like(x)
+    arr, sa, buf = s.net.arrays, s.sa, s.buf
+    t_rhs, ncalls = time_calls(lambda: system_rhs(0.0, x, dx, arr, sa, buf))
+    t_net, _ = time_calls(lambda: _ports(0.0, x, arr, sa, buf))
+    base = NumpyBaseline(case, ctrl, s.P)
+    fb = base.rhs(base.factorize(1.0))
+    t_np, _ = time_calls(lambda: fb(0.0, x))
+    return {"N": n, "ns_per_conv": t_rhs / n * 1e9, "calls_per_batch": ncalls,
+            "network_part_ns_per_conv": t_net / n * 1e9,
+            "numpy_baseline_ns_per_conv": t_np / n * 1e9, "lu_nnz": int(s.net.nnz_lu)}
+
+
+def machine_info() -> dict:
+    model = platform.processor() or ""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    model = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:
+        usable = os.cpu_count()
+    return {"cpu_count": os.cpu_count(), "cpus_usable": usable, "cpu_model": model,
+            "python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
+            "numba": numba.__version__, "gridforming": gf.__version__,
+            "platform": platform.platform(), "loadavg_start": list(os.getloadavg()),
+            "blas_threads": {v: os.environ.get(v, "(unset)") for v in _BLAS_VARS},
+            "numba_cache_dir": os.environ.get("NUMBA_CACHE_DIR", "(unset: next to the sources)"),
+            "platform_files_mtime": {str(f.relative_to(REPO)): time.strftime(
+                "%Y-%m-%d %H:%M:%S", time.localtime(f.stat().st_mtime))
+                for f in sorted((REPO / "gridforming").rglob("*.py"))}}
+
+
+def compile_times(timeout=600) -> dict:
+    """Cold and cached numba compilation in subprocesses with a fresh NUMBA_CACHE_DIR."""
+    tmp = tempfile.mkdtemp(prefix="gf-numba-cache-")
+    env = dict(os.environ, NUMBA_CACHE_DIR=tmp)
+    out = {"cache_dir": tmp}
+
+    def entries():
+        return sorted(str(p.relative_to(tmp)) for p in Path(tmp).rglob("*.nbc"))
+
+    try:
+        for key in ("cold", "cached"):
+            t0 = time.perf_counter()
+            r = subprocess.run([sys.executable, "-c", COMPILE_CMD], env=env, capture_output=True,
+                               text=True, timeout=timeout, cwd=REPO)
+            wall = time.perf_counter() - t0
+            try:
+                out[key] = float(r.stdout.strip().splitlines()[-1])
+            except (ValueError, IndexError):
+                out[key] = float("nan")
+                out[key + "_error"] = (r.stderr or r.stdout)[-500:]
+            out[key + "_process_wall"] = wall
+            out[key + "_cache_entries"] = entries()
+        new = sorted(set(out["cached_cache_entries"]) - set(out["cold_cache_entries"]))
+        out["recompiled_in_cached_run"] = [e.split("/")[-1].split(".py")[0] for e in new]
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
+def blas_check(n: int, timeout=600) -> dict:
+    """Platform network factorization at N with 1 BLAS thread and with OpenBLAS' default."""
+    out = {"n": n}
+    for key in ("one_thread", "default_threads"):
+        env = {k: v for k, v in os.environ.items() if k not in _BLAS_VARS}
+        if key == "one_thread":
+            env.update({v: "1" for v in _BLAS_VARS})
+        r = subprocess.run([sys.executable, "-c", BLAS_CHECK_CODE.format(n=n)], env=env,
+                           capture_output=True, text=True, timeout=timeout, cwd=REPO)
+        try:
+            lo, hi = (float(s) for s in r.stdout.split()[-2:])
+            out[key] = {"min_s": lo, "max_s": hi}
+        except ValueError:
+            out[key] = {"error": (r.stderr or r.stdout)[-300:]}
+    return out
+
+
+def fmt(x, nd=3):
+    if x is None or (isinstance(x, float) and not np.isfinite(x)):
+        return "-"
+    if isinstance(x, str):
+        return x
+    ax = abs(x)
+    if ax != 0 and (ax < 1e-3 or ax >= 1e5):
+        return f"{x:.2e}"
+    return f"{x:.{nd}g}" if ax < 1 else f"{x:.{nd + 1}g}"
+
+
+def pf(ok: bool) -> str:
+    return "PASS" if ok else "MISS"
+
+
+# ---------------------------------------------------------------------------
+# main
+# ---------------------------------------------------------------------------
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog="Results: data/results/bench_engine/bench_engine.{json,md}")
+    p.add_argument("--sizes", default="10,100,1000,10000", help="mesh sizes N (comma separated)")
+    p.add_argument("--controllers", default="ph-lvoc,dvoc", help="controllers (default parameters)")
+    p.add_argument("--seed", type=int, default=0, help="mesh seed")
+    p.add_argument("--t-end", type=float, default=1.0, help="simulated time (s)")
+    p.add_argument("--t-event", type=float, default=0.2, help="load step time (s)")
+    p.add_argument("--load-scale", type=float, default=1.2, help="load step: all loads times this")
+    p.add_argument("--rtol", type=float, default=1e-6)
+    p.add_argument("--atol", type=float, default=1e-8)
+    p.add_argument("--dt-out", type=float, default=0.01, help="output grid step (s)")
+    p.add_argument("--repeats", type=int, default=3, help="best of this many for fast runs")
+    p.add_argument("--repeat-below", type=float, default=5.0,
+                   help="repeat a run only if it took less than this (s)")
+    p.add_argument("--min-repeat-time", type=float, default=0.3,
+                   help="for runs shorter than --repeat-below, keep repeating (max 30) until this many s")
+    p.add_argument("--skip-baseline-above", type=int, default=0,
+                   help="skip the numpy/RK45 baseline (b) for N above this (0: never skip)")
+    p.add_argument("--bdf-max-n", type=int, default=1000,
+                   help="largest N for scipy BDF (c); its dense 2N x 2N Jacobian is O(N^2) memory, "
+                        "O(N^3) per LU")
+    p.add_argument("--rhs-n", type=int, default=None, help="N of the RHS timing (default: largest size)")
+    p.add_argument("--blas-threads", default="1",
+                   help="OpenBLAS/OMP/MKL threads, set before numpy is imported ('default': leave)")
+    p.add_argument("--numba-cache-dir", default="platform",
+                   help="numba cache of this process: 'platform' (the sources' __pycache__ or an inherited "
+                        "NUMBA_CACHE_DIR), 'fresh' (a private temporary dir, removed at the end), or a path")
+    p.add_argument("--no-compile", action="store_true", help="skip the compilation-time subprocesses")
+    p.add_argument("--blas-check", action=argparse.BooleanOptionalAction, default=True,
+                   help="time the platform's network factorization at the largest N with 1 and with "
+                        "the default number of BLAS threads (subprocesses)")
+    p.add_argument("--out", type=Path, default=OUT_DIR, help="output folder")
+    a = p.parse_args(argv)
+    a.sizes = [int(s) for s in a.sizes.split(",") if s.strip()]
+    a.controllers = [s.strip() for s in a.controllers.split(",") if s.strip()]
+    if not 0 < a.t_event < a.t_end:
+        p.error("need 0 < --t-event < --t-end")
+    return a
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    mon_all = CpuMonitor()
+    info = machine_info()
+    print("== gridforming engine benchmark ==")
+    print(f"machine: {info['cpu_count']} CPUs ({info['cpus_usable']} usable), {info['cpu_model']}; "
+          f"python {info['python']}, numpy {info['numpy']}, scipy {info['scipy']}, "
+          f"numba {info['numba']}, gridforming {info['gridforming']}")
+    print(f"BLAS threads: {info['blas_threads']}; load average at start {info['loadavg_start']}")
+    print(f"scenario: mesh(N, seed={args.seed}), load step x{args.load_scale} at t = {args.t_event} s, "
+          f"t_end = {args.t_end} s, rtol {args.rtol:g}, atol {args.atol:g}, dt_out {args.dt_out} s")
+    sys.stdout.flush()
+
+    # ---- warm-up (JIT compile / cache load), timed on its own
+    warm = {}
+    c10 = gf.load_case("mesh", n=10, seed=args.seed)
+    for ctrl in args.controllers:
+        t0 = time.perf_counter()
+        run_platform(c10, ctrl, "dopri5", args)
+        warm[ctrl] = time.perf_counter() - t0
+        if any(n <= args.bdf_max_n for n in args.sizes):
+            run_platform(c10, ctrl, "bdf", args)
+        NumpyBaseline(c10, ctrl, gf.System(c10, ctrl).P).run(
+            np.arange(3) * 0.01, 0.02, 0.01, args.load_scale, args.rtol, args.atol)
+    print("in-process first simulate call per controller, in order (JIT compile or cache load + run, "
+          "mesh(10)): "
+          + ", ".join(f"{k} {v:.2f} s" for k, v in warm.items()))
+    sys.stdout.flush()
+
+    rows = []
+    cases = {}
+    for n in args.sizes:
+        t0 = time.perf_counter()
+        case = gf.load_case("mesh", n=n, seed=args.seed)
+        t_case = time.perf_counter() - t0
+        cases[n] = case
+        for ctrl in args.controllers:
+            mon = CpuMonitor()
+            row = {"N": n, "controller": ctrl, "case_build_s": t_case}
+            a = best_of(lambda case=case, ctrl=ctrl: run_platform(case, ctrl, "dopri5", args),
+                        args.repeats, args.repeat_below, args.min_repeat_time)
+            run_a = a.pop("run")
+            if run_a.status != "complete":
+                raise RuntimeError(f"platform run failed: {run_a.message}")
+            row["a"] = {k: v for k, v in a.items()}
+            # (b)
+            if args.skip_baseline_above and n > args.skip_baseline_above:
+                row["b"] = None
+                row["b_skipped"] = f"N > --skip-baseline-above {args.skip_baseline_above}"
+            else:
+                sysP = gf.System(case, ctrl)
+                base = NumpyBaseline(case, ctrl, sysP.P)
+                # same equations: compare the right-hand sides at a perturbed state
+                rng = np.random.default_rng(1)
+                xp = sysP.x0 + 1e-3 * rng.standard_normal(sysP.nx)
+                fa = sysP.rhs(0.0, xp)
+                fb = base.rhs(base.factorize(1.0))(0.0, xp)
+                row["rhs_check_maxabs"] = float(np.max(np.abs(fa - fb)))
+                row["rhs_scale"] = float(np.max(np.abs(fa)))
+                b = best_of(lambda base=base, run_a=run_a: base.run(run_a.t, args.t_end, args.t_event,
+                                                                      args.load_scale, args.rtol,
+                                                                      args.atol),
+                            args.repeats, args.repeat_below, args.min_repeat_time)
+                Xb = b.pop("x")
+                row["b"] = b
+                row["diff_ab"] = max_diff(run_a.t, run_a.x, run_a.t[:len(Xb)], Xb)
+            # (c)
+            if n <= args.bdf_max_n:
+                c = best_of(lambda case=case, ctrl=ctrl: run_platform(case, ctrl, "bdf", args),
+                            args.repeats, args.repeat_below, args.min_repeat_time)
+                run_c = c.pop("run")
+                row["c"] = c
+                row["diff_ac"] = max_diff(run_a.t, run_a.x, run_c.t, run_c.x)
+            else:
+                row["c"] = None
+                row["c_skipped"] = (f"N > {args.bdf_max_n}: the dense 2N x 2N Jacobian "
+                                    f"({(2 * n) ** 2 * 8 / 1e9:.1f} GB per copy, O(N^3) LU each "
+                                    "step; the platform refuses the dense Kron map above 4000 converters)")
+            row["other_cores_busy"] = mon.other_cores()
+            rows.append(row)
+            _print_row_progress(row, args)
+
+    # ---- one RHS evaluation at N = rhs_n
+    rhs_n = args.rhs_n or max(args.sizes)
+    case = cases.get(rhs_n) or gf.load_case("mesh", n=rhs_n, seed=args.seed)
+    rhs = {ctrl: rhs_timing(case, ctrl) for ctrl in args.controllers}
+
+    comp = None if args.no_compile else compile_times()
+    blas = blas_check(max(args.sizes)) if args.blas_check else None
+    other = mon_all.other_cores()
+    result = {"machine": info, "args": {k: (str(v) if isinstance(v, Path) else v)
+                                        for k, v in vars(args).items()},
+              "rows": rows, "rhs": rhs, "compile": comp, "blas_check": blas,
+              "other_cores_busy_overall": other, "loadavg_end": list(os.getloadavg())}
+    result["targets"] = _targets(rows, rhs, args.t_end)
+    text = report(result)
+    print()
+    print(text)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "bench_engine.json").write_text(json.dumps(result, indent=2, default=_jsonable))
+    (args.out / "bench_engine.md").write_text(markdown(result, text))
+    print(f"\nwritten: {args.out / 'bench_engine.json'}, {args.out / 'bench_engine.md'}")
+    return 0
+
+
+def _jsonable(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+def _print_row_progress(row, args):
+    a, b, c = row["a"], row.get("b"), row.get("c")
+    msg = (f"  N={row['N']:>6} {row['controller']:<8} (a) {a['total'] / args.t_end:.4g} s/s "
+           f"[integrate {a['integrate']:.3g} s, {a['stats']['rhs']} rhs]")
+    if b:
+        msg += f"  (b) {b['total'] / args.t_end:.4g} s/s [{b['nfev']} rhs]"
+    if c:
+        msg += f"  (c) {c['total'] / args.t_end:.4g} s/s"
+    print(msg)
+    sys.stdout.flush()
+
+
+def _targets(rows, rhs, t_end):
+    out = []
+    for r in rows:
+        if r["N"] == 10 and r.get("b"):
+            for part in ("total", "integrate"):
+                ratio = r["b"][part] / r["a"][part]
+                out.append({"target": f"N=10 {r['controller']}: (b)/(a) {part} >= {TARGET_SPEEDUP_N10:g}x",
+                            "value": ratio, "unit": "x", "ok": bool(ratio >= TARGET_SPEEDUP_N10)})
+        if r["N"] == 10000:
+            for part in ("total", "integrate"):
+                val = r["a"][part] / t_end
+                out.append({"target": f"N=10000 {r['controller']}: (a) {part} <= "
+                                      f"{TARGET_S_PER_S_N10000:g} s per simulated s",
+                            "value": val, "unit": "s/s", "ok": bool(val <= TARGET_S_PER_S_N10000)})
+    for ctrl, d in rhs.items():
+        if d["N"] == 10000:
+            ok = bool(d["ns_per_conv"] <= TARGET_RHS_NS)
+            out.append({"target": f"N=10000 {ctrl}: one RHS <= {TARGET_RHS_NS:g} ns per converter",
+                        "value": d["ns_per_conv"], "unit": "ns", "ok": ok})
+    return out
+
+
+def _table(result):
+    t_end = result["args"]["t_end"]
+    head = ["N", "ctrl", "(a) s/s", "(a) integ", "(a) factor", "(a) signals", "(a) rhs",
+            "(b) s/s", "(b) integ", "(b) rhs", "(b)/(a)", "(b)/(a) integ", "(c) s/s", "(c)/(a)",
+            "(c)/(a) integ", "max|a-b|", "max|a-c|", "|f_a-f_b|"]
+    body = []
+    for r in result["rows"]:
+        a, b, c = r["a"], r.get("b"), r.get("c")
+        body.append([
+            str(r["N"]), r["controller"], fmt(a["total"] / t_end), fmt(a["integrate"] / t_end),
+            fmt(a["factor"]), fmt(a["signals"]), str(a["stats"]["rhs"]),
+            fmt(b["total"] / t_end) if b else "skip", fmt(b["integrate"] / t_end) if b else "-",
+            str(b["nfev"]) if b else "-",
+            fmt(b["total"] / a["total"]) if b else "-", fmt(b["integrate"] / a["integrate"]) if b else "-",
+            fmt(c["total"] / t_end) if c else "skip", fmt(c["total"] / a["total"]) if c else "-",
+            fmt(c["integrate"] / a["integrate"]) if c else "-",
+            fmt(r.get("diff_ab")), fmt(r.get("diff_ac")), fmt(r.get("rhs_check_maxabs")),
+        ])
+    return head, body
+
+
+def report(result) -> str:
+    head, body = _table(result)
+    w = [max(len(h), *(len(row[j]) for row in body)) for j, h in enumerate(head)]
+    lines = ["  ".join(h.rjust(w[j]) for j, h in enumerate(head))]
+    lines.append("  ".join("-" * x for x in w))
+    lines += ["  ".join(c.rjust(w[j]) for j, c in enumerate(row)) for row in body]
+    lines += _notes(result)
+    return "\n".join(lines)
+
+
+def _notes(result) -> list[str]:
+    t_end = result["args"]["t_end"]
+    L = ["",
+         f"s/s = wall seconds per simulated second (t_end = {t_end:g} s). (a) platform "
+         "gf.simulate(solver='dopri5'): whole call; 'integ' = the solver's integrate calls only; "
+         "'factor' = the network "
+         "factorizations (System construction + load step, s); 'signals' = signal evaluation (s). "
+         "(b) numpy+scipy RK45 baseline of the same equations (whole = both network builds/"
+         "factorizations + integration). (c) platform solver='bdf' (scipy BDF, dense analytic "
+         "Jacobian). 'rhs' = RHS evaluations. max|a-b|, max|a-c|: largest state difference (pu) on "
+         "the common output grid; |f_a-f_b|: largest difference of the two RHS at a perturbed state."]
+    for r in result["rows"]:
+        if r.get("c_skipped") and r["controller"] == result["rows"][0]["controller"]:
+            L.append(f"(c) skipped at N = {r['N']}: {r['c_skipped']}.")
+        if r.get("b_skipped"):
+            L.append(f"(b) skipped at N = {r['N']} ({r['controller']}): {r['b_skipped']}.")
+    rep = [r for r in result["rows"] if r["a"]["repeats"] > 1]
+    if rep:
+        sp = max(r["a"]["spread"] for r in rep)
+        nrep = sorted({r["a"]["repeats"] for r in rep})
+        L.append(f"repeats: runs < {result['args']['repeat_below']} s are best of >= "
+                 f"{result['args']['repeats']} (more until {result['args']['min_repeat_time']} s spent; "
+                 f"platform runs: {nrep[0]}-{nrep[-1]} repeats); largest spread (max/min - 1) of the "
+                 f"platform repeats {sp * 100:.0f} %.")
+    builds = {r["N"]: r["case_build_s"] for r in result["rows"]}
+    L.append("case build (gf.load_case('mesh', n=N, seed): network + power flow), s: "
+             + ", ".join(f"N={n}: {fmt(t)}" for n, t in builds.items()))
+    L.append("")
+    L.append("one RHS evaluation (gridforming.system.system_rhs, best of 7 batches):")
+    for ctrl, d in result["rhs"].items():
+        L.append(f"  {ctrl:<8} N = {d['N']}: {d['ns_per_conv']:.1f} ns per converter "
+                 f"(network solve part {d['network_part_ns_per_conv']:.1f} ns; LU nnz {d['lu_nnz']}); "
+                 f"numpy baseline RHS {d['numpy_baseline_ns_per_conv']:.0f} ns per converter")
+    comp = result.get("compile")
+    if comp:
+        L.append("")
+        L.append(f"numba compilation (subprocess, mesh(10), ph-lvoc + dvoc, t_end 0.01; includes the "
+                 f"runs): cold {fmt(comp.get('cold'))} s, cached {fmt(comp.get('cached'))} s "
+                 f"(fresh NUMBA_CACHE_DIR, then the same dir again; process walls "
+                 f"{fmt(comp.get('cold_process_wall'))} / {fmt(comp.get('cached_process_wall'))} s incl. "
+                 f"import). Cache entries (.nbc) after cold/cached: "
+                 f"{len(comp.get('cold_cache_entries', []))}/{len(comp.get('cached_cache_entries', []))}"
+                 + (f"; compiled again in the cached run (cache miss): "
+                    f"{', '.join(comp['recompiled_in_cached_run'])}"
+                    if comp.get("recompiled_in_cached_run") else "; nothing compiled again"))
+    blas = result.get("blas_check")
+    if blas:
+        one, dft = blas.get("one_thread", {}), blas.get("default_threads", {})
+        L.append(f"network factorization (gridforming AlgebraicNetwork, N = {blas['n']}, 3 runs, "
+                 f"subprocess): 1 BLAS thread {fmt(one.get('min_s'))}-{fmt(one.get('max_s'))} s, "
+                 f"OpenBLAS default threads {fmt(dft.get('min_s'))}-{fmt(dft.get('max_s'))} s "
+                 "(the default-threads slowdown appears only while another process keeps a core busy)")
+    L.append("")
+    L.append("targets:")
+    for t in result["targets"]:
+        L.append(f"  {pf(t['ok'])}  {t['target']}: measured {fmt(t['value'])} {t['unit']}")
+    other = result.get("other_cores_busy_overall")
+    busy = [r["other_cores_busy"] for r in result["rows"] if r.get("other_cores_busy") is not None]
+    L.append("")
+    if other is not None:
+        msg = (f"machine load: other processes kept on average {other:.2f} cores busy during the "
+               f"benchmark (max {max(busy) if busy else 0:.2f} during one N/controller block; "
+               f"load average at end {[round(x, 2) for x in result['loadavg_end']]}).")
+        if other > 0.25 or (busy and max(busy) > 0.25):
+            msg += (" Another process was using CPU: timings may be noisy (this benchmark is "
+                    "single-threaded; with 2 cores it still had one to itself, but memory bandwidth and "
+                    "BLAS threads are shared).")
+        L.append(msg)
+    return L
+
+
+def markdown(result, text) -> str:
+    head, body = _table(result)
+    m = result["machine"]
+    md = ["# Engine benchmark (studies/bench_engine.py)", "",
+          f"Machine: {m['cpu_count']} CPUs ({m['cpu_model']}), python {m['python']}, numpy {m['numpy']}, "
+          f"scipy {m['scipy']}, numba {m['numba']}, gridforming {m['gridforming']}; BLAS threads "
+          f"{m['blas_threads']}.", "",
+          "| " + " | ".join(h.replace("|", "\\|") for h in head) + " |",
+          "|" + "|".join("---:" for _ in head) + "|"]
+    md += ["| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in body]
+    md += ["", "```", *_notes(result), "```", "", "Full console output:", "", "```", text, "```", ""]
+    return "\n".join(md)
+
+
+if __name__ == "__main__":
+    try:
+        rc = main()
+    finally:
+        if _FRESH_CACHE:
+            shutil.rmtree(_FRESH_CACHE, ignore_errors=True)
+    sys.exit(rc)
