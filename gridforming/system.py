@@ -60,13 +60,14 @@ def _ports(t, x, net, sa, buf):
             ctl.dispatch_cotangent(sa.codes[gi], x, idx, sa.off, v, buf.iconv, sa.P, buf.g)
         for k in range(nc):
             buf.h[k] = sa.scale[k] * np.conj(buf.g[k]) * sa.active[k]
-        net_adjoint_fast(net, buf.h, buf.w, buf.tmp)
+        net_adjoint_fast(net.nB, net.pcc_in, net.pcc_out, net.yc, net.Lp, net.Li, net.Lx, net.Up,
+                         net.Ui, net.Ux, net.Ud, buf.h, buf.w, buf.tmp)
         for k in range(nc):
             buf.w[k] = np.conj(buf.w[k])
     # without the adjoint, w stays at the zeros it was allocated with
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def system_rhs(t, x, dx, net, sa, buf):
     """dx = f(t, x) for the whole system."""
     _ports(t, x, net, sa, buf)
@@ -209,7 +210,8 @@ class System:
     def set_network(self, state: NetworkState) -> None:
         """(Re)factorize the network for a topology/network state."""
         self.net_state = state
-        self.net = AlgebraicNetwork(self.case, state)
+        old = getattr(self, "net", None)
+        self.net = AlgebraicNetwork(self.case, state, symbolic=old.symbolic if old else None)
         active = np.asarray(state.conv_on, float).copy()
         self.sa = self.sa._replace(active=active, n_off=np.int64(np.sum(active == 0.0)))
         a = self.net.arrays
@@ -273,7 +275,7 @@ class System:
         from .network.algebraic import source_voltages
 
         vs = np.zeros(len(a.v0), complex)
-        source_voltages(float(t), a, vs)
+        source_voltages(float(t), a.v0, a.mag, a.phase, a.dw, a.t_ref, vs)
         u = np.where(a.pcc_b >= 0, VB[np.maximum(a.pcc_b, 0)], vs[np.maximum(a.pcc_s, 0)]
                      if len(vs) else 0)
         iconv = a.yc * (v - u) * sa.scale
@@ -355,7 +357,7 @@ class System:
             if len(on) and int(a.nB):
                 E = np.zeros((int(a.nB), len(on)), complex)
                 E[a.pcc_b[on], np.arange(len(on))] = yc[on]
-                Z = self.net.lu.solve(E)
+                Z = self.net.solve_matrix(E)
                 Yr[np.ix_(on, on)] -= yc[on][:, None] * Z[a.pcc_b[on], :]
             self._T = self.sa.scale[:, None] * Yr
         return self._T
@@ -399,7 +401,7 @@ class System:
         return out
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def rhs_kernel(t, x, dx, args):
     """Solver-facing kernel f(t, x, dx, args) with args = (net, sa, buf)."""
     system_rhs(t, x, dx, args[0], args[1], args[2])

@@ -66,7 +66,7 @@ class AlgebraicNetwork:
     ``arrays`` is the :data:`NetArrays` tuple handed to compiled code.
     """
 
-    def __init__(self, case: Case, state: NetworkState):
+    def __init__(self, case: Case, state: NetworkState, symbolic=None):
         nm = NodeMap.of(case)
         self.case = case
         self.nodes = nm
@@ -89,32 +89,12 @@ class AlgebraicNetwork:
         Ybs = Y[self.B][:, self.S].tocsr()
         self.Ybs = Ybs
         nB = len(self.B)
+        self.symbolic = None
+        self.factor_method = "none"
         if nB:
-            try:
-                lu = spla.splu(self.Ybb, permc_spec="MMD_AT_PLUS_A")
-            except RuntimeError as exc:
-                raise InputError(
-                    f'network "{case.name}": the bus admittance matrix is singular ({exc}); '
-                    "a part of the network is floating (no converter, source or shunt)"
-                ) from None
-            self.lu = lu
-            L = sp.csc_matrix(lu.L)
-            U = sp.csc_matrix(lu.U)
-            Ld = L.diagonal()
-            if not np.allclose(Ld, 1.0):
-                raise RuntimeError("SuperLU returned a non-unit L")
-            L = sp.tril(L, -1, format="csc")
-            Ud = U.diagonal()
-            if np.any(np.abs(Ud) < 1e-300):
-                raise InputError(f'network "{case.name}": the bus admittance matrix is singular')
-            U = sp.triu(U, 1, format="csc")
-            L.sort_indices()
-            U.sort_indices()
-            perm_r = lu.perm_r.astype(np.int64)
-            perm_c = lu.perm_c.astype(np.int64)
+            L, U, Ud, perm_r, perm_c = self._factorize(case, symbolic)
             self.nnz_lu = L.nnz + U.nnz + nB
         else:
-            self.lu = None
             L = U = sp.csc_matrix((0, 0), dtype=complex)
             Ud = np.zeros(0, complex)
             perm_r = perm_c = np.zeros(0, np.int64)
@@ -125,7 +105,7 @@ class AlgebraicNetwork:
             nB=np.int64(nB),
             Lp=L.indptr.astype(np.int64), Li=L.indices.astype(np.int64), Lx=L.data.astype(complex),
             Up=U.indptr.astype(np.int64), Ui=U.indices.astype(np.int64), Ux=U.data.astype(complex),
-            Ud=np.asarray(Ud, complex),
+            Ud=1.0 / np.asarray(Ud, complex),  # stored inverted: multiply, never divide, in the solves
             perm_r=perm_r, perm_c=perm_c,
             pcc_b=posB[pcc].astype(np.int64), pcc_s=posS[pcc].astype(np.int64),
             yc=np.asarray(yc, complex),
@@ -147,6 +127,52 @@ class AlgebraicNetwork:
             # y_c scaled to converter pu currents (S_base / S_rated): the fast path's output
             ycs=np.asarray(yc * case.conv_scale(), complex),
         )
+
+    def _factorize(self, case: Case, symbolic):
+        """Factors of Y_BB: compiled LU on a reusable symbolic structure, SuperLU as fallback."""
+        from .sparse_lu import Symbolic, factorize
+
+        A = self.Ybb
+        sym = symbolic if (symbolic is not None and symbolic.covers(A)) else Symbolic.of(A)
+        self.symbolic = sym
+        num = factorize(sym, A)
+        if num is not None:
+            Lx, Ux, Ud = num
+            n = sym.n
+            L = sp.csc_matrix((Lx, sym.Li, sym.Lp), shape=(n, n))
+            U = sp.csc_matrix((Ux, sym.Ui, sym.Up), shape=(n, n))
+            self.factor_method = "static-ordering LU"
+            return L, U, Ud, sym.p, sym.p
+        try:  # a small pivot: SuperLU with partial pivoting
+            lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A")
+        except RuntimeError as exc:
+            raise InputError(
+                f'network "{case.name}": the bus admittance matrix is singular ({exc}); '
+                "a part of the network is floating (no converter, source or shunt)"
+            ) from None
+        L = sp.csc_matrix(lu.L)
+        U = sp.csc_matrix(lu.U)
+        if not np.allclose(L.diagonal(), 1.0):
+            raise RuntimeError("SuperLU returned a non-unit L")
+        Ud = U.diagonal()
+        if np.any(np.abs(Ud) < 1e-300):
+            raise InputError(f'network "{case.name}": the bus admittance matrix is singular')
+        L = sp.tril(L, -1, format="csc")
+        U = sp.triu(U, 1, format="csc")
+        L.sort_indices()
+        U.sort_indices()
+        self.factor_method = "SuperLU"
+        return L, U, Ud, lu.perm_r.astype(np.int64), lu.perm_c.astype(np.int64)
+
+    def solve_matrix(self, B: np.ndarray) -> np.ndarray:
+        """Y_BB^-1 B for a dense (nB x m) B, with the compiled factors."""
+        X = np.array(B, dtype=complex, order="F", copy=True)
+        work = np.zeros(int(self.arrays.nB), complex)
+        for j in range(X.shape[1]):
+            col = np.ascontiguousarray(X[:, j])
+            lu_solve(self.arrays, col, work)
+            X[:, j] = col
+        return X
 
     # Python-level helpers (tests, Jacobians, diagnostics) -------------------
     def solve(self, v_conv: np.ndarray, t: float = 0.0):
@@ -212,7 +238,7 @@ def lu_solve(net, b, work):
                 y[Li[p]] -= Lx[p] * yj
     Up, Ui, Ux, Ud = net.Up, net.Ui, net.Ux, net.Ud
     for j in range(n - 1, -1, -1):  # backward, column oriented
-        y[j] = y[j] / Ud[j]
+        y[j] = y[j] * Ud[j]
         yj = y[j]
         if yj != 0:
             for p in range(Up[j], Up[j + 1]):
@@ -233,7 +259,7 @@ def lu_solve_t(net, b, work):
         s = z[j]
         for p in range(Up[j], Up[j + 1]):
             s -= Ux[p] * z[Ui[p]]
-        z[j] = s / Ud[j]
+        z[j] = s * Ud[j]
     Lp, Li, Lx = net.Lp, net.Li, net.Lx
     for j in range(n - 1, -1, -1):  # L^T y = w, unit upper
         s = z[j]
@@ -245,35 +271,34 @@ def lu_solve_t(net, b, work):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def lu_tri(net, y):
-    """Triangular solves L U z = y in place, in SuperLU's permuted space."""
-    n = net.nB
-    Lp, Li, Lx = net.Lp, net.Li, net.Lx
+def lu_tri(n, Lp, Li, Lx, Up, Ui, Ux, Ud, y):
+    """Triangular solves L U z = y in place, in SuperLU's permuted space (Ud holds 1/diag).
+
+    The kernels below take arrays one by one, not the NetArrays tuple: numba
+    increments the reference count of every member of a tuple at each call
+    site that takes the tuple, which costs more than a small network's solve.
+    """
     for j in range(n):
         yj = y[j]
         if yj != 0:
             for p in range(Lp[j], Lp[j + 1]):
                 y[Li[p]] -= Lx[p] * yj
-    Up, Ui, Ux, Ud = net.Up, net.Ui, net.Ux, net.Ud
     for j in range(n - 1, -1, -1):
-        yj = y[j] / Ud[j]
+        yj = y[j] * Ud[j]
         y[j] = yj
         if yj != 0:
             for p in range(Up[j], Up[j + 1]):
                 y[Ui[p]] -= Ux[p] * yj
 
 
-@nb.njit(cache=True, nogil=True)
-def lu_tri_t(net, z):
+@nb.njit(cache=True, nogil=True, inline="always")
+def lu_tri_t(n, Lp, Li, Lx, Up, Ui, Ux, Ud, z):
     """Triangular solves U^T L^T y = z in place, in SuperLU's permuted space."""
-    n = net.nB
-    Up, Ui, Ux, Ud = net.Up, net.Ui, net.Ux, net.Ud
     for j in range(n):
         s = z[j]
         for p in range(Up[j], Up[j + 1]):
             s -= Ux[p] * z[Ui[p]]
-        z[j] = s / Ud[j]
-    Lp, Li, Lx = net.Lp, net.Li, net.Lx
+        z[j] = s * Ud[j]
     for j in range(n - 1, -1, -1):
         s = z[j]
         for p in range(Lp[j], Lp[j + 1]):
@@ -289,7 +314,7 @@ def net_currents(t, v, net, y, ic, vs):
     The right-hand side is assembled directly in SuperLU's row order and only
     the PCC entries are read back, so no permutation pass is needed.
     """
-    source_voltages(t, net, vs)
+    source_voltages(t, net.v0, net.mag, net.phase, net.dw, net.t_ref, vs)
     nB = net.nB
     for j in range(nB):
         y[j] = 0j
@@ -301,7 +326,7 @@ def net_currents(t, v, net, y, ic, vs):
         if jb >= 0:
             y[jb] += net.yc[k] * v[k]
     if nB > 0:
-        lu_tri(net, y)
+        lu_tri(nB, net.Lp, net.Li, net.Lx, net.Up, net.Ui, net.Ux, net.Ud, y)
     for k in range(nc):
         jo = net.pcc_out[k]
         if jo >= 0:
@@ -312,36 +337,35 @@ def net_currents(t, v, net, y, ic, vs):
 
 
 @nb.njit(cache=True, nogil=True)
-def net_adjoint_fast(net, h, w, z):
+def net_adjoint_fast(nB, pcc_in, pcc_out, yc, Lp, Li, Lx, Up, Ui, Ux, Ud, h, w, z):
     """Fast path of :func:`net_adjoint` (z: work of length nB)."""
-    nB = net.nB
     for j in range(nB):
         z[j] = 0j
     nc = len(h)
     for k in range(nc):
-        jo = net.pcc_out[k]
+        jo = pcc_out[k]
         if jo >= 0:
-            z[jo] += net.yc[k] * h[k]
+            z[jo] += yc[k] * h[k]
     if nB > 0:
-        lu_tri_t(net, z)
+        lu_tri_t(nB, Lp, Li, Lx, Up, Ui, Ux, Ud, z)
     for k in range(nc):
-        w[k] = net.yc[k] * h[k]
-        ji = net.pcc_in[k]
+        w[k] = yc[k] * h[k]
+        ji = pcc_in[k]
         if ji >= 0:
-            w[k] -= net.yc[k] * z[ji]
+            w[k] -= yc[k] * z[ji]
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def source_voltages(t, net, vs):
-    for s in range(len(net.v0)):
-        ang = net.phase[s] + net.dw[s] * (t - net.t_ref[s])
-        vs[s] = net.v0[s] * net.mag[s] * (np.cos(ang) + 1j * np.sin(ang))
+def source_voltages(t, v0, mag, phase, dw, t_ref, vs):
+    for s in range(len(v0)):
+        ang = phase[s] + dw[s] * (t - t_ref[s])
+        vs[s] = v0[s] * mag[s] * (np.cos(ang) + 1j * np.sin(ang))
 
 
 @nb.njit(cache=True, nogil=True)
 def net_solve(t, v, net, VB, ic, vs, work):
     """Bus voltages VB and converter currents ic (system pu) from converter voltages v."""
-    source_voltages(t, net, vs)
+    source_voltages(t, net.v0, net.mag, net.phase, net.dw, net.t_ref, vs)
     nB = net.nB
     for j in range(nB):
         s = 0j

@@ -1,0 +1,45 @@
+"""Static-ordering sparse LU: factors, refactorization after events, pivot fallback."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from gridforming.network.algebraic import AlgebraicNetwork, initial_network_state, lu_solve
+from gridforming.network.sparse_lu import Symbolic, factorize
+
+
+def _solve(net, b):
+    x = b.astype(complex).copy()
+    lu_solve(net.arrays, x, np.zeros(len(b), complex))
+    return x
+
+
+def test_factors_solve_random_network(rand_case):
+    case = rand_case(31, n_bus=30, n_conv=8)
+    net = AlgebraicNetwork(case, initial_network_state(case))
+    assert net.factor_method == "static-ordering LU"
+    A = net.Ybb.toarray()
+    b = np.random.default_rng(0).normal(size=len(A)) + 0j
+    assert np.allclose(A @ _solve(net, b), b, atol=1e-11)
+
+
+def test_symbolic_reused_after_trip_and_fault(rand_case):
+    case = rand_case(32, n_bus=25, n_conv=6)
+    st = initial_network_state(case)
+    net = AlgebraicNetwork(case, st)
+    st2 = st.copy()
+    st2.branch_on[len(case.branches) - 1] = False  # a chord: stays connected
+    st2.bus_shunt[3] += 1.0 / complex(0.0, 1e-3)  # a fault
+    net2 = AlgebraicNetwork(case, st2, symbolic=net.symbolic)
+    assert net2.symbolic is net.symbolic  # pattern only lost entries: structure reused
+    A = net2.Ybb.toarray()
+    b = np.arange(len(A)) + 1j
+    assert np.allclose(A @ _solve(net2, b), b, atol=1e-9 * np.abs(A).max())
+
+
+def test_small_pivot_returns_none():
+    # a zero leading pivot whatever the symmetric ordering: no-pivoting LU must refuse
+    B = sp.csc_matrix(np.array([[0.0, 1.0], [1.0, 0.0]], complex))
+    sym = Symbolic.of(B)
+    assert factorize(sym, B) is None
