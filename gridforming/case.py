@@ -189,7 +189,11 @@ class Case:
 
     # ------------------------------------------------------------------
     def validate(self) -> Case:
-        """Check every element; raise :class:`InputError` naming the first bad one."""
+        """Check every element; raise :class:`InputError` naming the first bad one.
+
+        Vectorized: each rule is a mask over a table; the first offending
+        element is reported with its value.
+        """
         nb = len(self.buses)
         if not (np.isfinite(self.s_base_mva) and self.s_base_mva > 0):
             raise InputError(f'case "{self.name}": s_base_mva must be > 0, got {self.s_base_mva}')
@@ -205,74 +209,74 @@ class Case:
             (self.sources, "source"),
             (self.converters, "converter"),
         ):
-            seen = set()
-            for nm in table.names:
-                if nm in seen:
-                    raise InputError(f'duplicate {kind} name "{nm}"')
-                seen.add(nm)
-        for i, nm in enumerate(self.buses.names):
-            v = self.buses.vn_kv[i]
-            if not (np.isfinite(v) and v > 0):
-                raise InputError(f'bus "{nm}": vn_kv must be > 0, got {v}')
+            if len(set(table.names)) != len(table.names):
+                seen = set()
+                for nm in table.names:
+                    if nm in seen:
+                        raise InputError(f'duplicate {kind} name "{nm}"')
+                    seen.add(nm)
+
+        def first(mask, kind, names, msg):
+            if np.any(mask):
+                j = int(np.argmax(mask))
+                raise InputError(f'{kind} "{names[j]}": ' + msg(j))
+
+        v = self.buses.vn_kv
+        first(~(np.isfinite(v) & (v > 0)), "bus", self.buses.names,
+              lambda j: f"vn_kv must be > 0, got {v[j]}")
         br = self.branches
-        for i, nm in enumerate(br.names):
-            for end, idx in (("from", br.f[i]), ("to", br.t[i])):
-                if not 0 <= idx < nb:
-                    raise InputError(f'branch "{nm}": {end} bus index {idx} does not exist')
-            if br.f[i] == br.t[i]:
-                raise InputError(f'branch "{nm}": connects bus "{self.buses.names[br.f[i]]}" to itself')
+        if len(br):
+            for end, idx in (("from", br.f), ("to", br.t)):
+                first((idx < 0) | (idx >= nb), "branch", br.names,
+                      lambda j, end=end, idx=idx: f"{end} bus index {idx[j]} does not exist")
+            first(br.f == br.t, "branch", br.names,
+                  lambda j: f'connects bus "{self.buses.names[br.f[j]]}" to itself')
             for fld in ("r", "x", "b", "tap", "shift"):
-                val = getattr(br, fld)[i]
-                if not np.isfinite(val):
-                    raise InputError(f'branch "{nm}": {fld} must be finite, got {val}')
-            if br.r[i] < 0:
-                raise InputError(f'branch "{nm}": r must be >= 0, got {br.r[i]}')
-            if br.r[i] == 0 and br.x[i] == 0:
-                raise InputError(f'branch "{nm}": impedance r + jx must be nonzero, got 0')
-            if br.x[i] < 0 and br.kind[i] == "line":
-                raise InputError(f'branch "{nm}": x must be >= 0 for a line, got {br.x[i]}')
-            if br.tap[i] <= 0:
-                raise InputError(f'branch "{nm}": tap must be > 0, got {br.tap[i]}')
-        for tab, kind in ((self.shunts, "shunt"), (self.loads, "load")):
-            for i, nm in enumerate(tab.names):
-                if not 0 <= tab.bus[i] < nb:
-                    raise InputError(f'{kind} "{nm}": bus index {tab.bus[i]} does not exist')
-                val = tab.y[i] if kind == "shunt" else tab.s[i]
-                if not np.isfinite(val):
-                    raise InputError(f'{kind} "{nm}": value must be finite, got {val}')
+                val = getattr(br, fld)
+                first(~np.isfinite(val), "branch", br.names,
+                      lambda j, fld=fld, val=val: f"{fld} must be finite, got {val[j]}")
+            first(br.r < 0, "branch", br.names, lambda j: f"r must be >= 0, got {br.r[j]}")
+            first((br.r == 0) & (br.x == 0), "branch", br.names,
+                  lambda j: "impedance r + jx must be nonzero, got 0")
+            is_line = np.array([k == "line" for k in br.kind], bool)
+            first((br.x < 0) & is_line, "branch", br.names,
+                  lambda j: f"x must be >= 0 for a line, got {br.x[j]}")
+            first(br.tap <= 0, "branch", br.names, lambda j: f"tap must be > 0, got {br.tap[j]}")
+        for tab, kind, vals in ((self.shunts, "shunt", self.shunts.y), (self.loads, "load", self.loads.s)):
+            if len(tab):
+                first((tab.bus < 0) | (tab.bus >= nb), kind, tab.names,
+                      lambda j, tab=tab: f"bus index {tab.bus[j]} does not exist")
+                first(~np.isfinite(vals), kind, tab.names,
+                      lambda j, vals=vals: f"value must be finite, got {vals[j]}")
         src = self.sources
-        for i, nm in enumerate(src.names):
-            if not 0 <= src.bus[i] < nb:
-                raise InputError(f'source "{nm}": bus index {src.bus[i]} does not exist')
-            if not (np.isfinite(src.v[i]) and np.isfinite(src.z[i])):
-                raise InputError(f'source "{nm}": v and z must be finite, got v={src.v[i]}, z={src.z[i]}')
-            if src.z[i].real < 0:
-                raise InputError(f'source "{nm}": r_th must be >= 0, got {src.z[i].real}')
+        if len(src):
+            first((src.bus < 0) | (src.bus >= nb), "source", src.names,
+                  lambda j: f"bus index {src.bus[j]} does not exist")
+            first(~(np.isfinite(src.v) & np.isfinite(src.z)), "source", src.names,
+                  lambda j: f"v and z must be finite, got v={src.v[j]}, z={src.z[j]}")
+            first(src.z.real < 0, "source", src.names, lambda j: f"r_th must be >= 0, got {src.z[j].real}")
         cv = self.converters
         if len(cv) == 0:
             raise InputError(f'case "{self.name}": has no converters')
-        for i, nm in enumerate(cv.names):
-            if not 0 <= cv.bus[i] < nb:
-                raise InputError(f'converter "{nm}": bus index {cv.bus[i]} does not exist')
-            if not (np.isfinite(cv.s_mva[i]) and cv.s_mva[i] > 0):
-                raise InputError(f'converter "{nm}": s_mva must be > 0, got {cv.s_mva[i]}')
-            z = cv.z[i]
-            if not np.isfinite(z):
-                raise InputError(f'converter "{nm}": z_c must be finite, got {z}')
-            if z.real < 0:
-                raise InputError(f'converter "{nm}": r_c must be >= 0, got {z.real}')
-            if z.imag < 0:
-                raise InputError(f'converter "{nm}": x_c must be >= 0, got {z.imag}')
-            if z == 0:
-                raise InputError(f'converter "{nm}": coupling impedance z_c must be nonzero, got 0')
-            if cv.mode[i] not in ("pq", "pv", "slack"):
-                raise InputError(f'converter "{nm}": mode must be pq, pv or slack, got {cv.mode[i]!r}')
-            for fld in ("p", "q", "vm"):
-                val = getattr(cv, fld)[i]
-                if not np.isfinite(val):
-                    raise InputError(f'converter "{nm}": set-point {fld} must be finite, got {val}')
-            if cv.mode[i] in ("pv", "slack") and cv.vm[i] <= 0:
-                raise InputError(f'converter "{nm}": vm must be > 0, got {cv.vm[i]}')
+        first((cv.bus < 0) | (cv.bus >= nb), "converter", cv.names,
+              lambda j: f"bus index {cv.bus[j]} does not exist")
+        first(~(np.isfinite(cv.s_mva) & (cv.s_mva > 0)), "converter", cv.names,
+              lambda j: f"s_mva must be > 0, got {cv.s_mva[j]}")
+        z = cv.z
+        first(~np.isfinite(z), "converter", cv.names, lambda j: f"z_c must be finite, got {z[j]}")
+        first(z.real < 0, "converter", cv.names, lambda j: f"r_c must be >= 0, got {z[j].real}")
+        first(z.imag < 0, "converter", cv.names, lambda j: f"x_c must be >= 0, got {z[j].imag}")
+        first(z == 0, "converter", cv.names,
+              lambda j: "coupling impedance z_c must be nonzero, got 0")
+        mode = np.asarray(cv.mode, dtype=object)
+        first(~np.isin(mode, ["pq", "pv", "slack"]), "converter", cv.names,
+              lambda j: f"mode must be pq, pv or slack, got {cv.mode[j]!r}")
+        for fld in ("p", "q", "vm"):
+            val = getattr(cv, fld)
+            first(~np.isfinite(val), "converter", cv.names,
+                  lambda j, fld=fld, val=val: f"set-point {fld} must be finite, got {val[j]}")
+        first(np.isin(mode, ["pv", "slack"]) & (cv.vm <= 0), "converter", cv.names,
+              lambda j: f"vm must be > 0, got {cv.vm[j]}")
         self._check_connected()
         return self
 
@@ -407,12 +411,6 @@ class CaseBuilder:
         self._ld: list[tuple] = []
         self._src: list[tuple] = []
         self._cv: list[tuple] = []
-
-    def _bi(self, bus, who: str) -> int:
-        key = str(bus)
-        if key not in self._bus:
-            raise InputError(f'{who}: bus "{key}" does not exist')
-        return list(self._bus).index(key)
 
     def bus(self, name, vn_kv: float):
         key = str(name)

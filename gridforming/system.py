@@ -177,13 +177,20 @@ class System:
         P = np.zeros((nc, width))
         adj = False
         disp = case.dispatch
+        # one setup call per (controller, override set): the converters without overrides share one
+        groups: dict = {}
         for k in range(nc):
-            m = mods[k]
+            key = (assign[k], names[k] if names[k] in converter_params else None)
+            groups.setdefault(key, []).append(k)
+        for (cname, override), ks in groups.items():
+            m = ctl.get(cname)
+            idx = np.asarray(ks, dtype=np.int64)
             vals = {pn: pv for pn, pv in params.items() if pn in {p.name for p in m.PARAMS}}
-            vals.update(converter_params.get(names[k], {}))
-            row = m.setup(case, k, vals, disp.s_conv[k] * scale[k], disp.v_conv[k])
-            P[k, : len(row)] = row
-            adj = adj or m.needs_adjoint(row)
+            if override is not None:
+                vals.update(converter_params[override])
+            rows = m.setup(case, idx, vals, disp.s_conv[idx] * scale[idx], disp.v_conv[idx])
+            P[idx, : rows.shape[1]] = rows
+            adj = adj or any(m.needs_adjoint(r) for r in rows[:1])
         codes_all = np.array([ctl.CODES[a] for a in assign], dtype=np.int64)
         codes = np.unique(codes_all)
         grp_idx = np.concatenate([np.flatnonzero(codes_all == c) for c in codes]).astype(np.int64)

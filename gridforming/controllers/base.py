@@ -12,8 +12,10 @@ A controller is one module that defines
   converter voltage ``v_d``, ``v_q`` as its two states);
 * ``NEEDS_ADJOINT``: whether its right-hand side needs the network gradient
   ``w`` (see below);
-* ``setup(case, k, values) -> row``: turn user values (already merged with
-  defaults and dispatch set-points) into the parameter row, validating;
+* ``setup(case, idx, values, s_pu, v) -> rows``: parameter rows of the
+  converters ``idx`` sharing the user ``values`` (validated with
+  :func:`validated`), with their dispatch powers ``s_pu`` (pu on the rating)
+  and voltages ``v``;
 * compiled group kernels (``numba.njit(cache=True)``) over the converters
   ``idx`` with state offsets ``off``:
 
@@ -73,6 +75,15 @@ class Param:
         if self.check == ">=0" and not x >= 0:
             raise InputError(f'converter "{conv_name}": {self.name} must be >= 0, got {x}')
         return x
+
+
+def validated(params: tuple[Param, ...], values: dict, conv_name: str) -> dict:
+    """User values merged with the defaults, each checked by its :class:`Param`."""
+    out = {}
+    for p in params:
+        val = values.get(p.name, p.default)
+        out[p.name] = None if val is None else p.validate(conv_name, val)
+    return out
 
 
 def param_table(params: tuple[Param, ...]) -> str:

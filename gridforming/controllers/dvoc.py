@@ -20,7 +20,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .base import Param
+from .base import Param, validated
 
 NAME = "dvoc"
 STATES = ("v_d", "v_q")
@@ -42,23 +42,20 @@ C_ETA, C_AD, C_P, C_Q, C_V, C_KAPPA, C_PHI, C_COS, C_SIN = range(9)
 NCOL = 9  # C_COS, C_SIN: cos/sin kappa, derived
 
 
-def setup(case, k: int, values: dict, dispatch_pq: complex, dispatch_v: complex) -> np.ndarray:
-    name = case.converters.names[k]
-    vals = {}
-    for p in PARAMS:
-        val = values.get(p.name, p.default)
-        vals[p.name] = None if val is None else p.validate(name, val)
-    row = np.zeros(NCOL)
-    row[C_ETA] = vals["eta"]
-    row[C_AD] = vals["alpha_d"]
-    row[C_P] = dispatch_pq.real if vals["P_ref"] is None else vals["P_ref"]
-    row[C_Q] = dispatch_pq.imag if vals["Q_ref"] is None else vals["Q_ref"]
-    row[C_V] = abs(dispatch_v) if vals["v_ref"] is None else vals["v_ref"]
-    row[C_KAPPA] = np.angle(case.converters.z[k]) if vals["kappa"] is None else vals["kappa"]
-    row[C_PHI] = 0.0 if vals["phi"] == "quadratic" else 1.0
-    row[C_COS] = np.cos(row[C_KAPPA])
-    row[C_SIN] = np.sin(row[C_KAPPA])
-    return row
+def setup(case, idx: np.ndarray, values: dict, s_pu: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Parameter rows of converters ``idx`` (validated; dispatch fills missing set-points)."""
+    vals = validated(PARAMS, values, case.converters.names[idx[0]])
+    rows = np.zeros((len(idx), NCOL))
+    rows[:, C_ETA] = vals["eta"]
+    rows[:, C_AD] = vals["alpha_d"]
+    rows[:, C_P] = s_pu.real if vals["P_ref"] is None else vals["P_ref"]
+    rows[:, C_Q] = s_pu.imag if vals["Q_ref"] is None else vals["Q_ref"]
+    rows[:, C_V] = np.abs(v) if vals["v_ref"] is None else vals["v_ref"]
+    rows[:, C_KAPPA] = np.angle(case.converters.z[idx]) if vals["kappa"] is None else vals["kappa"]
+    rows[:, C_PHI] = 0.0 if vals["phi"] == "quadratic" else 1.0
+    rows[:, C_COS] = np.cos(rows[:, C_KAPPA])
+    rows[:, C_SIN] = np.sin(rows[:, C_KAPPA])
+    return rows
 
 
 def needs_adjoint(row: np.ndarray) -> bool:

@@ -39,7 +39,7 @@ import numba as nb
 import numpy as np
 
 from ..errors import InputError
-from .base import Param
+from .base import Param, validated
 
 NAME = "ph-lvoc"
 STATES = ("v_d", "v_q")
@@ -74,36 +74,32 @@ C_ETA, C_K, C_ALPHA, C_P, C_Q, C_RHO, C_ZR, C_ZX, C_MODE = range(9)
 NCOL = 9
 
 
-def setup(case, k: int, values: dict, dispatch_pq: complex, dispatch_v: complex) -> np.ndarray:
-    """Parameter row of converter ``k`` (validated)."""
-    name = case.converters.names[k]
-    vals = {}
-    for p in PARAMS:
-        val = values.get(p.name, p.default)
-        vals[p.name] = None if val is None else p.validate(name, val)
-    zc = case.converters.z[k]
-    row = np.zeros(NCOL)
-    row[C_ETA] = vals["eta"]
-    row[C_K] = vals["k"]
+def setup(case, idx: np.ndarray, values: dict, s_pu: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Parameter rows of converters ``idx`` (validated; dispatch fills missing set-points)."""
+    cv = case.converters
+    vals = validated(PARAMS, values, cv.names[idx[0]])
+    rows = np.zeros((len(idx), NCOL))
+    rows[:, C_ETA] = vals["eta"]
+    rows[:, C_K] = vals["k"]
+    rows[:, C_P] = s_pu.real if vals["P_ref"] is None else vals["P_ref"]
+    rows[:, C_Q] = s_pu.imag if vals["Q_ref"] is None else vals["Q_ref"]
+    rows[:, C_RHO] = np.abs(v) if vals["rho_ref"] is None else vals["rho_ref"]
+    zc = cv.z[idx]
+    rows[:, C_ZR] = zc.real if vals["zm_r"] is None else vals["zm_r"]
+    rows[:, C_ZX] = zc.imag if vals["zm_x"] is None else vals["zm_x"]
+    zero = (rows[:, C_ZR] == 0) & (rows[:, C_ZX] == 0)
+    if np.any(zero):
+        raise InputError(f'converter "{cv.names[idx[np.argmax(zero)]]}": model impedance z_m must be '
+                         "nonzero, got 0")
     if vals["alpha_kVMW"] is not None:
-        s = case.converters.s_mva[k]
-        vb = case.buses.vn_kv[case.converters.bus[k]]
-        row[C_ALPHA] = vals["alpha_kVMW"] * s**2 / vb**2
+        vb = case.buses.vn_kv[cv.bus[idx]]
+        rows[:, C_ALPHA] = vals["alpha_kVMW"] * cv.s_mva[idx] ** 2 / vb**2
     elif vals["alpha"] is not None:
-        row[C_ALPHA] = vals["alpha"]
+        rows[:, C_ALPHA] = vals["alpha"]
     else:
-        row[C_ALPHA] = np.nan  # set below from |z_m|
-    row[C_P] = dispatch_pq.real if vals["P_ref"] is None else vals["P_ref"]
-    row[C_Q] = dispatch_pq.imag if vals["Q_ref"] is None else vals["Q_ref"]
-    row[C_RHO] = abs(dispatch_v) if vals["rho_ref"] is None else vals["rho_ref"]
-    row[C_ZR] = zc.real if vals["zm_r"] is None else vals["zm_r"]
-    row[C_ZX] = zc.imag if vals["zm_x"] is None else vals["zm_x"]
-    if row[C_ZR] == 0 and row[C_ZX] == 0:
-        raise InputError(f'converter "{name}": model impedance z_m must be nonzero, got 0')
-    if np.isnan(row[C_ALPHA]):
-        row[C_ALPHA] = ALPHA_HAT * (row[C_ZR] ** 2 + row[C_ZX] ** 2)
-    row[C_MODE] = 0.0 if vals["gradient"] == "local" else 1.0
-    return row
+        rows[:, C_ALPHA] = ALPHA_HAT * (rows[:, C_ZR] ** 2 + rows[:, C_ZX] ** 2)
+    rows[:, C_MODE] = 0.0 if vals["gradient"] == "local" else 1.0
+    return rows
 
 
 def needs_adjoint(row: np.ndarray) -> bool:
