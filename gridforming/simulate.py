@@ -23,7 +23,7 @@ from .events import Event, EventContext
 from .network.algebraic import NetworkState
 from .results import Run
 from .solvers import Problem, make_solver
-from .system import System, rhs_kernel
+from .system import System
 
 DEFAULT_RTOL = 1e-6
 DEFAULT_ATOL = 1e-8
@@ -173,7 +173,7 @@ def simulate(
                 t_out = grid[sel]
                 prob = Problem(rhs=system.rhs, n=system.nx,
                                jac=system.jac_ode if slv.name.startswith("scipy") else None,
-                               kernel=(rhs_kernel, (system.net.arrays, system.sa, system.buf)))
+                               kernel=system.kernel)
                 seg = slv.integrate(prob, t, t1, x, t_out, h0=h)
                 for key, val in seg.counters.items():
                     if val >= 0:

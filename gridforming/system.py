@@ -46,31 +46,40 @@ def _buffers(nc: int, nB: int, ns: int) -> Buf:
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _ports(t, x, net, sa, buf):
-    """Converter voltages, network solution, port currents (conv pu), adjoint gradient."""
-    nc = sa.nc
+def _ports_local(t, x, net, sa, buf):
+    """Converter voltages and port currents (converter pu) from the network."""
     v = buf.v
-    for k in range(nc):
+    for k in range(sa.nc):
         o = sa.off[k]
         v[k] = x[o] + 1j * x[o + 1]
     net_currents(t, v, net, buf.VB, buf.iconv, buf.vs)
-    if sa.adj:
-        for gi in range(len(sa.codes)):
-            idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
-            ctl.dispatch_cotangent(sa.codes[gi], x, idx, sa.off, v, buf.iconv, sa.P, buf.g)
-        for k in range(nc):
-            buf.h[k] = sa.scale[k] * np.conj(buf.g[k]) * sa.active[k]
-        net_adjoint_fast(net.nB, net.pcc_in, net.pcc_out, net.yc, net.Lp, net.Li, net.Lx, net.Up,
-                         net.Ui, net.Ux, net.Ud, buf.h, buf.w, buf.tmp)
-        for k in range(nc):
-            buf.w[k] = np.conj(buf.w[k])
-    # without the adjoint, w stays at the zeros it was allocated with
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def system_rhs(t, x, dx, net, sa, buf):
-    """dx = f(t, x) for the whole system."""
-    _ports(t, x, net, sa, buf)
+def _adjoint(x, net, sa, buf):
+    """Network gradient w = T^T g of the adjoint controllers' cotangents g."""
+    nc = sa.nc
+    for gi in range(len(sa.codes)):
+        idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
+        ctl.dispatch_cotangent(sa.codes[gi], x, idx, sa.off, buf.v, buf.iconv, sa.P, buf.g)
+    for k in range(nc):
+        buf.h[k] = sa.scale[k] * np.conj(buf.g[k]) * sa.active[k]
+    net_adjoint_fast(net.nB, net.pcc_in, net.pcc_out, net.yc, net.Lp, net.Li, net.Lx, net.Up,
+                     net.Ui, net.Ux, net.Ud, buf.h, buf.w, buf.tmp)
+    for k in range(nc):
+        buf.w[k] = np.conj(buf.w[k])
+
+
+@nb.njit(cache=True, nogil=True)
+def _ports(t, x, net, sa, buf):
+    """Ports and, for adjoint controllers, the network gradient (w stays zero otherwise)."""
+    _ports_local(t, x, net, sa, buf)
+    if sa.adj:
+        _adjoint(x, net, sa, buf)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _controllers(x, dx, sa, buf):
     for gi in range(len(sa.codes)):
         idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
         ctl.dispatch_rhs(sa.codes[gi], x, dx, idx, sa.off, buf.v, buf.iconv, buf.w, sa.P)
@@ -80,6 +89,34 @@ def system_rhs(t, x, dx, net, sa, buf):
                 o = sa.off[k]
                 dx[o] = 0.0
                 dx[o + 1] = 0.0
+
+
+@nb.njit(cache=True, nogil=True)
+def system_rhs(t, x, dx, net, sa, buf):
+    """dx = f(t, x) for the whole system (either kind of controller)."""
+    _ports(t, x, net, sa, buf)
+    _controllers(x, dx, sa, buf)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def rhs_kernel(t, x, dx, args):
+    """Solver-facing kernel f(t, x, dx, args), args = (net, sa, buf), no adjoint controllers.
+
+    The adjoint path lives in its own kernel (:func:`rhs_kernel_adj`): code for it in
+    this one, even never executed, costs numba reference counting on every call.
+    """
+    net, sa, buf = args
+    _ports_local(t, x, net, sa, buf)
+    _controllers(x, dx, sa, buf)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def rhs_kernel_adj(t, x, dx, args):
+    """Solver-facing kernel with the network adjoint (PH-LVOC ``network`` gradient mode)."""
+    net, sa, buf = args
+    _ports_local(t, x, net, sa, buf)
+    _adjoint(x, net, sa, buf)
+    _controllers(x, dx, sa, buf)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -240,6 +277,12 @@ class System:
         return self.sa.P
 
     # ------------------------------------------------------------------
+    @property
+    def kernel(self):
+        """(compiled f(t, x, dx, args), args) for the solvers."""
+        k = rhs_kernel_adj if self.sa.adj else rhs_kernel
+        return k, (self.net.arrays, self.sa, self.buf)
+
     def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
         dx = np.zeros_like(x)
         system_rhs(float(t), np.ascontiguousarray(x, float), dx, self.net.arrays, self.sa, self.buf)
@@ -408,12 +451,6 @@ class System:
         return out
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
-def rhs_kernel(t, x, dx, args):
-    """Solver-facing kernel f(t, x, dx, args) with args = (net, sa, buf)."""
-    system_rhs(t, x, dx, args[0], args[1], args[2])
-
-
 @nb.njit(cache=True, nogil=True)
 def _dopri5_system(args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps, A, B, C, E, P,
                    counters):
@@ -422,4 +459,13 @@ def _dopri5_system(args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_ste
                        A, B, C, E, P, counters)
 
 
+@nb.njit(cache=True, nogil=True)
+def _dopri5_system_adj(args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps, A, B, C, E,
+                       P, counters):
+    """DOPRI5 bound to :func:`rhs_kernel_adj` (cached)."""
+    return dopri5_core(rhs_kernel_adj, args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax,
+                       max_steps, A, B, C, E, P, counters)
+
+
 register_entry(rhs_kernel, _dopri5_system)
+register_entry(rhs_kernel_adj, _dopri5_system_adj)

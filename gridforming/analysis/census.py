@@ -58,8 +58,9 @@ class StationaryPoint:
         return {"minimum": 1, "maximum": 1, "saddle": -1}.get(self.kind, 0)
 
     def to_dict(self, scale_v: float = 1.0) -> dict:
+        """Plain values; ``scale_v`` converts v (H scales with its square, the Hessian not at all)."""
         return {"v": [float(self.v[0] * scale_v), float(self.v[1] * scale_v)], "kind": self.kind,
-                "eigenvalues": [float(x) for x in self.eigenvalues], "H": float(self.H)}
+                "eigenvalues": [float(x) for x in self.eigenvalues], "H": float(self.H * scale_v**2)}
 
 
 def census_polynomial(m: SMIBEnergy) -> Poly:

@@ -10,9 +10,10 @@
 * :func:`alpha_sweep` runs the census over a range of a, finds where the
   set of stationary points changes (bisection on the census), and reports
   the a-intervals on which v_h is the unique stationary point on D.  The set
-  is computed, not assumed to be (0, alpha_cr): for the paper's case a
-  saddle leaves the origin below a_0 = rho_ref X / (V_g |S_ref|), where the
-  constant part of grad H at the origin outweighs the amplitude term.
+  is computed, not assumed to be (0, alpha_cr): for the paper's case an
+  extra saddle exists for every a < a_0 = rho_ref X / (V_g |S_ref|) (where
+  the amplitude term -rho_ref vhat outweighs the constant part of grad H
+  at the origin); it moves into the origin as a rises to a_0 and vanishes.
 """
 
 from __future__ import annotations
@@ -134,9 +135,11 @@ def alpha_sweep(m: SMIBEnergy, alphas, *, tol: float = 1e-7) -> dict:
 
 
 def origin_alpha(m: SMIBEnergy) -> float:
-    """a_0 = rho_ref X / (V_g |S_ref|): below it grad H near v = 0 points along -vhat
+    """a_0 = rho_ref X / (V_g |S_ref|).
 
-    (|a V_g/X (Q_ref, -P_ref)| < rho_ref), so a stationary point sits near the origin.
+    Near v = 0, grad H -> c - rho_ref vhat with |c| = a V_g |S_ref| / X; for
+    a < a_0 the field winds once around the origin (|c| < rho_ref), and by
+    the index count a saddle exists besides v_h; it reaches the origin at a_0.
     """
     return m.rho_ref * m.X / (m.Vg * np.hypot(m.P_ref, m.Q_ref))
 
