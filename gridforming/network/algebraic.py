@@ -100,6 +100,7 @@ class AlgebraicNetwork:
             perm_r = perm_c = np.zeros(0, np.int64)
             self.nnz_lu = 0
         pcc = case.converters.bus
+        bs_coo = Ybs.tocoo()
         yc = conv_admittance_sys(case) * state.conv_on
         self.arrays = NetArrays(
             nB=np.int64(nB),
@@ -121,9 +122,9 @@ class AlgebraicNetwork:
                             -1).astype(np.int64),
             pcc_out=np.where(posB[pcc] >= 0, perm_c[np.maximum(posB[pcc], 0)] if nB else -1,
                              -1).astype(np.int64),
-            bsr_perm=(perm_r[Ybs.tocoo().row] if nB else np.zeros(0, np.int64)).astype(np.int64),
-            bs_col=Ybs.tocoo().col.astype(np.int64),
-            bs_val=Ybs.tocoo().data.astype(complex),
+            bsr_perm=(perm_r[bs_coo.row] if nB else np.zeros(0, np.int64)).astype(np.int64),
+            bs_col=bs_coo.col.astype(np.int64),
+            bs_val=bs_coo.data.astype(complex),
             # y_c scaled to converter pu currents (S_base / S_rated): the fast path's output
             ycs=np.asarray(yc * case.conv_scale(), complex),
         )
@@ -133,8 +134,13 @@ class AlgebraicNetwork:
         from .sparse_lu import Symbolic, factorize
 
         A = self.Ybb
-        sym = symbolic if (symbolic is not None and symbolic.covers(A)) else Symbolic.of(A)
+        # the structure travels with the case, so repeated runs (sweeps) reuse it; covers() checks
+        # that the pattern still fits whatever changed since
+        sym = symbolic if symbolic is not None else getattr(case, "_lu_symbolic", None)
+        if sym is None or not sym.covers(A):
+            sym = Symbolic.of(A)
         self.symbolic = sym
+        case._lu_symbolic = sym
         num = factorize(sym, A)
         if num is not None:
             Lx, Ux, Ud = num
