@@ -1,0 +1,225 @@
+"""Compiled index-1 DAE form of a system: M z' = F(t, z), with its sparse Jacobian.
+
+z = [x, y]: the controller states x and the eliminated node voltages
+y = (Re V_B0, Im V_B0, Re V_B1, ...).  Rows:
+
+    x' = f(x, i(x, V_B))                         (controllers; M = 1)
+    0  = Y_BB V_B + Y_BC v + Y_BS v_S(t)          (network; M = 0)
+
+with i_k = y_c,k (v_k - V_pcc(k)) in converter pu.  The Jacobian has a fixed
+pattern per topology (:class:`DaeForm` builds it once, with the position of
+every value), and the compiled kernel fills only the values: controller
+blocks from the controllers' own Jacobian kernels (dF/dv, dF/di), network
+blocks constant.  This is what a stiff solver with a mass matrix sees (MODEL.md
+2, item 1; the dynamic network of a later fidelity adds states to the same
+scheme).  Controllers that need the network adjoint (PH-LVOC ``network``
+mode) have a dense Jacobian by construction and are not available here.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numba as nb
+import numpy as np
+import scipy.sparse as sp
+
+from . import controllers as ctl
+from .errors import InputError
+from .network.algebraic import source_voltages
+
+DaeArrays = namedtuple("DaeArrays", [
+    "nx", "nB", "Yp", "Yi", "Yx", "posA", "posB", "posC", "const_pos", "const_val",
+    "Fv", "Fi", "Fw", "Gv", "Gi", "VB",
+])
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _ports_from_z(t, z, net, sa, buf, dae):
+    nx = dae.nx
+    v = buf.v
+    for k in range(sa.nc):
+        o = sa.off[k]
+        v[k] = z[o] + 1j * z[o + 1]
+    source_voltages(t, net.v0, net.mag, net.phase, net.dw, net.t_ref, buf.vs)
+    VB = dae.VB
+    for j in range(dae.nB):
+        VB[j] = z[nx + 2 * j] + 1j * z[nx + 2 * j + 1]
+    for k in range(sa.nc):
+        jb = net.pcc_b[k]
+        u = VB[jb] if jb >= 0 else buf.vs[net.pcc_s[k]]
+        buf.iconv[k] = net.ycs[k] * (v[k] - u)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def dae_kernel(t, z, dz, args):
+    """F(t, z) of M z' = F: controller rows, then the network rows."""
+    net, sa, buf, dae = args
+    _ports_from_z(t, z, net, sa, buf, dae)
+    nx = dae.nx
+    xs = z[:nx]
+    dxs = dz[:nx]
+    for gi in range(len(sa.codes)):
+        idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
+        ctl.dispatch_rhs(sa.codes[gi], xs, dxs, idx, sa.off, buf.v, buf.iconv, buf.w, sa.P)
+    for k in range(sa.nc):
+        if sa.active[k] == 0.0:
+            o = sa.off[k]
+            dz[o] = 0.0
+            dz[o + 1] = 0.0
+    VB = dae.VB
+    for j in range(dae.nB):
+        g = 0j
+        for p in range(dae.Yp[j], dae.Yp[j + 1]):
+            g += dae.Yx[p] * VB[dae.Yi[p]]
+        for p in range(net.bs_p[j], net.bs_p[j + 1]):
+            g += net.bs_x[p] * buf.vs[net.bs_i[p]]
+        dz[nx + 2 * j] = g.real
+        dz[nx + 2 * j + 1] = g.imag
+    for k in range(sa.nc):
+        jb = net.pcc_b[k]
+        if jb >= 0:
+            c = net.yc[k] * buf.v[k]
+            dz[nx + 2 * jb] -= c.real
+            dz[nx + 2 * jb + 1] -= c.imag
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def dae_jac_kernel(t, z, vals, args):
+    """Values of dF/dz in the fixed CSC pattern of :class:`DaeForm`."""
+    net, sa, buf, dae = args
+    _ports_from_z(t, z, net, sa, buf, dae)
+    nx = dae.nx
+    xs = z[:nx]
+    for gi in range(len(sa.codes)):
+        idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
+        ctl.dispatch_jac(sa.codes[gi], xs, idx, sa.off, buf.v, buf.iconv, buf.w, sa.P,
+                         dae.Fv, dae.Fi, dae.Fw, dae.Gv, dae.Gi)
+    for p in range(len(dae.const_pos)):
+        vals[dae.const_pos[p]] = dae.const_val[p]
+    for k in range(sa.nc):
+        on = sa.active[k] != 0.0
+        c = net.ycs[k]
+        cr = c.real
+        ci = c.imag
+        Fv = dae.Fv[k]
+        Fi = dae.Fi[k]
+        # Fi @ [[cr, -ci], [ci, cr]]
+        m00 = Fi[0, 0] * cr + Fi[0, 1] * ci
+        m01 = -Fi[0, 0] * ci + Fi[0, 1] * cr
+        m10 = Fi[1, 0] * cr + Fi[1, 1] * ci
+        m11 = -Fi[1, 0] * ci + Fi[1, 1] * cr
+        if on:
+            vals[dae.posA[k, 0]] = Fv[0, 0] + m00
+            vals[dae.posA[k, 1]] = Fv[0, 1] + m01
+            vals[dae.posA[k, 2]] = Fv[1, 0] + m10
+            vals[dae.posA[k, 3]] = Fv[1, 1] + m11
+        else:
+            vals[dae.posA[k, 0]] = 0.0
+            vals[dae.posA[k, 1]] = 0.0
+            vals[dae.posA[k, 2]] = 0.0
+            vals[dae.posA[k, 3]] = 0.0
+        if dae.posB[k, 0] >= 0:
+            vals[dae.posB[k, 0]] = -m00 if on else 0.0
+            vals[dae.posB[k, 1]] = -m01 if on else 0.0
+            vals[dae.posB[k, 2]] = -m10 if on else 0.0
+            vals[dae.posB[k, 3]] = -m11 if on else 0.0
+
+
+class DaeForm:
+    """Pattern, positions and compiled arguments of a system's DAE (one topology)."""
+
+    def __init__(self, system):
+        if system.sa.adj:
+            raise InputError("the DAE form is not available for the `network` gradient mode "
+                             "(its Jacobian is dense by construction)")
+        net = system.net
+        a = net.arrays
+        sa = system.sa
+        nx = system.nx
+        nB = int(a.nB)
+        n = nx + 2 * nB
+        rows: list = []
+        cols: list = []
+        tags: list = []  # (kind, k, entry) for variable entries; ("c", value) for constants
+        const_vals: list = []
+
+        def block(r0, c0, tag_kind, k):
+            for p in range(2):
+                for q in range(2):
+                    rows.append(r0 + p)
+                    cols.append(c0 + q)
+                    tags.append((tag_kind, k, 2 * p + q))
+
+        for k in range(int(sa.nc)):
+            o = int(sa.off[k])
+            block(o, o, "A", k)
+            jb = int(a.pcc_b[k])
+            if jb >= 0:
+                block(o, nx + 2 * jb, "B", k)
+                yk = -a.yc[k] if sa.active[k] != 0.0 else 0.0
+                blk = np.array([[yk.real, -yk.imag], [yk.imag, yk.real]])
+                for p in range(2):
+                    for q in range(2):
+                        rows.append(nx + 2 * jb + p)
+                        cols.append(o + q)
+                        tags.append(("c", len(const_vals), 0))
+                        const_vals.append(blk[p, q])
+        Ybb = net.Ybb.tocoo()
+        for r, c, yv in zip(Ybb.row, Ybb.col, Ybb.data):
+            blk = np.array([[yv.real, -yv.imag], [yv.imag, yv.real]])
+            for p in range(2):
+                for q in range(2):
+                    rows.append(nx + 2 * int(r) + p)
+                    cols.append(nx + 2 * int(c) + q)
+                    tags.append(("c", len(const_vals), 0))
+                    const_vals.append(blk[p, q])
+        rows = np.asarray(rows, np.int64)
+        cols = np.asarray(cols, np.int64)
+        order = np.lexsort((rows, cols))  # CSC order: by column, then row
+        pos = np.empty(len(order), np.int64)
+        pos[order] = np.arange(len(order))
+        sr, sc = rows[order], cols[order]
+        if len(sr) > 1 and np.any((np.diff(sc) == 0) & (np.diff(sr) == 0)):
+            raise RuntimeError("duplicate entries in the DAE Jacobian pattern")
+        indptr = np.zeros(n + 1, np.int64)
+        np.add.at(indptr, sc + 1, 1)
+        indptr = np.cumsum(indptr)
+        self.pattern = (indptr, sr.astype(np.int64), n)
+        nc = int(sa.nc)
+        posA = -np.ones((nc, 4), np.int64)
+        posB = -np.ones((nc, 4), np.int64)
+        cpos = []
+        cval = []
+        for e, (kind, k, ent) in enumerate(tags):
+            if kind == "A":
+                posA[k, ent] = pos[e]
+            elif kind == "B":
+                posB[k, ent] = pos[e]
+            else:
+                cpos.append(pos[e])
+                cval.append(const_vals[k])
+        Ycsr = net.Ybb.tocsr()
+        Ycsr.sort_indices()
+        z3 = np.zeros((nc, 2, 2))
+        self.arrays = DaeArrays(
+            nx=np.int64(nx), nB=np.int64(nB), Yp=Ycsr.indptr.astype(np.int64),
+            Yi=Ycsr.indices.astype(np.int64), Yx=Ycsr.data.astype(complex), posA=posA, posB=posB,
+            posC=np.zeros(0, np.int64), const_pos=np.asarray(cpos, np.int64),
+            const_val=np.asarray(cval, float), Fv=z3.copy(), Fi=z3.copy(), Fw=z3.copy(),
+            Gv=z3.copy(), Gi=z3.copy(), VB=np.zeros(nB, complex))
+        self.n = n
+        self.nx = nx
+        self.mass_diag = np.concatenate([np.ones(nx), np.zeros(2 * nB)])
+        self.args = (a, sa, system.buf, self.arrays)
+
+    def residual(self, t: float, z: np.ndarray) -> np.ndarray:
+        dz = np.zeros(self.n)
+        dae_kernel(float(t), np.ascontiguousarray(z, float), dz, self.args)
+        return dz
+
+    def jacobian(self, t: float, z: np.ndarray) -> sp.csc_matrix:
+        vals = np.zeros(len(self.pattern[1]))
+        dae_jac_kernel(float(t), np.ascontiguousarray(z, float), vals, self.args)
+        indptr, indices, n = self.pattern
+        return sp.csc_matrix((vals, indices, indptr), shape=(n, n))
