@@ -26,11 +26,11 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
+from tests_helpers import kirchhoff_injections
 
 from gridforming.errors import InputError
 from gridforming.importers import from_networkx
 from gridforming.network.powerflow import dispatch
-from gridforming.network.ybus import NodeMap, build_augmented
 
 _spec = importlib.util.spec_from_file_location(
     "networks_mesh", Path(__file__).resolve().parents[1] / "networks" / "mesh.py"
@@ -48,15 +48,8 @@ def n_components(case) -> int:
 
 def max_mismatch(case) -> float:
     """Kirchhoff at every bus and the converters' P (and |v| for PV), solver-independent."""
-    nm = NodeMap.of(case)
+    nm, s = kirchhoff_injections(case)
     d = case.dispatch
-    v = np.zeros(nm.n, complex)
-    v[: nm.nb] = d.v_bus
-    v[nm.conv_node] = d.v_conv
-    for s in range(len(case.sources)):
-        if case.sources.z[s] != 0:
-            v[nm.src_node[s]] = case.sources.v[s]
-    s = v * np.conj(build_augmented(case, nodes=nm) @ v)
     load = np.zeros(nm.nb, complex)
     np.add.at(load, case.loads.bus, case.loads.s)
     cv = case.converters
