@@ -115,7 +115,7 @@ def cmd_demo(args) -> int:
                        run_id=f"mesh10-{ctrl}-loadstep", progress=not args.quiet)
         plot_run(run, out_dir, per_converter=False)
         r = run.summary_rows()
-        rows.append({"run": run.run_id, "converter": f"{len(r)} conv (min/max)",
+        rows.append({"run": run.run_id, "converter": f"all {len(r)}: min v, sum P Q",
                      "v_end": min(x["v_end"] for x in r), "P_end": sum(x["P_end"] for x in r),
                      "Q_end": sum(x["Q_end"] for x in r), "f_end_Hz": r[0]["f_end_Hz"],
                      "v_min": min(x["v_min"] for x in r), "i_max": max(x["i_max"] for x in r),
