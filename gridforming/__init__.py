@@ -40,6 +40,7 @@ from .events import (  # noqa: E402
 from .network.powerflow import dispatch, solve_powerflow  # noqa: E402
 from .results import Run  # noqa: E402
 from .simulate import simulate  # noqa: E402
+from .smallsignal import eigen, linearize, plot_eigenvalues, small_signal  # noqa: E402
 from .system import System  # noqa: E402
 
 
@@ -76,5 +77,6 @@ __all__ = [
     "BranchReclose", "BranchTrip", "BusFault", "ConverterTrip", "GridFrequencyStep",
     "GridPhaseJump", "GridSag", "LoadChange", "SetPoint", "parse_event", "dispatch",
     "solve_powerflow", "Run", "simulate", "System", "from_pandapower", "from_networkx",
-    "open_run", "list_runs", "__version__",
+    "open_run", "list_runs", "__version__", "linearize", "eigen", "small_signal",
+    "plot_eigenvalues",
 ]
