@@ -15,6 +15,10 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
+from ._numba_cache import ensure_consistent as _ensure_cache  # noqa: E402
+
+_ensure_cache()
+
 from .case import Case, CaseBuilder, Dispatch  # noqa: E402
 from .cases import list_cases, load_case, mesh  # noqa: E402
 from .controllers import CONTROLLERS  # noqa: E402

@@ -27,6 +27,8 @@ import scipy.sparse as sp
 from . import controllers as ctl
 from .errors import InputError
 from .network.algebraic import source_voltages
+from .solvers.base import Problem
+from .solvers.rosenbrock import register_entry, rodas4_core
 
 DaeArrays = namedtuple("DaeArrays", [
     "nx", "nB", "Yp", "Yi", "Yx", "posA", "posB", "posC", "const_pos", "const_val",
@@ -213,6 +215,12 @@ class DaeForm:
         self.mass_diag = np.concatenate([np.ones(nx), np.zeros(2 * nB)])
         self.args = (a, sa, system.buf, self.arrays)
 
+    def problem(self) -> Problem:
+        """The solver-facing description: kernels, fixed pattern, mass diagonal."""
+        return Problem(rhs=self.residual, n=self.n, kernel=(dae_kernel, self.args),
+                       jac_kernel=(dae_jac_kernel, self.args), jac_pattern=self.pattern,
+                       mass_diag=self.mass_diag, autonomous=False)
+
     def residual(self, t: float, z: np.ndarray) -> np.ndarray:
         dz = np.zeros(self.n)
         dae_kernel(float(t), np.ascontiguousarray(z, float), dz, self.args)
@@ -223,3 +231,14 @@ class DaeForm:
         dae_jac_kernel(float(t), np.ascontiguousarray(z, float), vals, self.args)
         indptr, indices, n = self.pattern
         return sp.csc_matrix((vals, indices, indptr), shape=(n, n))
+
+
+@nb.njit(cache=True, nogil=True)
+def _rodas4_dae(args, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps, autonomous,
+                jac_reuse, mass, st, tab, counters):
+    """Rodas4 bound to the DAE kernels (cached; see solvers.rosenbrock.register_entry)."""
+    return rodas4_core(dae_kernel, args, dae_jac_kernel, jargs, t0, t1, x0, t_out, X_out, rtol, atol,
+                       h0, hmax, max_steps, autonomous, jac_reuse, mass, st, tab, counters)
+
+
+register_entry(dae_kernel, dae_jac_kernel, _rodas4_dae)

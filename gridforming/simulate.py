@@ -171,10 +171,16 @@ def simulate(
                     t1 = tb
                 sel = (grid > t + 1e-15) & (grid <= t1 + 1e-15)
                 t_out = grid[sel]
-                prob = Problem(rhs=system.rhs, n=system.nx,
-                               jac=system.jac_ode if slv.name.startswith("scipy") else None,
-                               kernel=system.kernel)
-                seg = slv.integrate(prob, t, t1, x, t_out, h0=h)
+                if slv.name == "rodas4":  # the DAE form: states + node voltages, sparse Jacobian
+                    form = _dae_form(system)
+                    seg = slv.integrate(form.problem(), t, t1, system.dae_state(t, x), t_out, h0=h)
+                    seg.x_out = seg.x_out[:, : system.nx]
+                    seg.x_end = seg.x_end[: system.nx]
+                else:
+                    prob = Problem(rhs=system.rhs, n=system.nx,
+                                   jac=system.jac_ode if slv.name.startswith("scipy") else None,
+                                   kernel=system.kernel)
+                    seg = slv.integrate(prob, t, t1, x, t_out, h0=h)
                 for key, val in seg.counters.items():
                     if val >= 0:
                         counters[key] += val
@@ -232,6 +238,17 @@ def simulate(
     if status != "complete":
         raise SimulationError(message + (f"; partial run saved to {out}" if out else ""), run=run)
     return run
+
+
+def _dae_form(system: System):
+    """The DAE form of the system's current network (kept while the network object is the same)."""
+    from .dae import DaeForm
+
+    cached = getattr(system, "_dae_form", None)
+    if cached is None or cached[0] is not system.net.arrays:
+        cached = (system.net.arrays, DaeForm(system))
+        system._dae_form = cached
+    return cached[1]
 
 
 class _Stop(Exception):

@@ -335,7 +335,8 @@ class System:
         for gi in range(len(sa.codes)):
             idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
             ctl.dispatch_rhs(sa.codes[gi], x, dx, idx, sa.off, v, iconv, w, sa.P)
-        dx[np.repeat(sa.active == 0, 2)] = 0.0
+        o_off = sa.off[sa.active == 0]
+        dx[np.concatenate([o_off, o_off + 1])] = 0.0
         G = self.net.Ybb @ VB + self.net.Ybs @ vs
         Gc = np.zeros(ny // 2, complex)
         on = a.pcc_b >= 0
@@ -359,11 +360,21 @@ class System:
         nx, ny = self.dae_size()
         return sp.diags(np.concatenate([np.ones(nx), np.zeros(ny)])).tocsr()
 
+    def _check_jac_complete(self) -> None:
+        """The 2x2 voltage blocks are the whole Jacobian unless a controller says otherwise."""
+        for k, m in enumerate(self.modules):
+            fn = getattr(m, "jacobian_complete", None)
+            if fn is not None and not fn(self.sa.P[k, : m.NCOL]):
+                raise InputError(f'converter "{self.case.converters.names[k]}": the analytic Jacobian '
+                                 f"of {m.NAME} in this mode couples states beyond v_d, v_q and is not "
+                                 "assembled yet; use the explicit solver")
+
     def jac_dae(self, t: float, x: np.ndarray) -> sp.csr_matrix:
         """Sparse dF/dz of the DAE at (t, x) (V_B consistent with x)."""
         if self.sa.adj:
             raise InputError("the sparse DAE Jacobian is not available for the `network` gradient "
                              "mode (dense by construction); use jac_ode")
+        self._check_jac_complete()
         Fv, Fi, Fw, Gv, Gi = self.blocks(t, x)
         self.stats["jac"] += 1
         sa, a = self.sa, self.net.arrays
@@ -412,8 +423,13 @@ class System:
             self._T = self.sa.scale[:, None] * Yr
         return self._T
 
-    def jac_ode(self, t: float, x: np.ndarray) -> np.ndarray:
-        """Dense df/dx with the network eliminated (2 states per converter)."""
+    def jac_ode(self, t: float, x: np.ndarray, partial: bool = False) -> np.ndarray:
+        """Dense df/dx with the network eliminated.
+
+        The controllers' (v_d, v_q) blocks; further controller states get zero rows and
+        columns, which is exact unless a controller reports ``jacobian_complete() == False``
+        (then an error, or with ``partial=True`` the voltage blocks alone).
+        """
         Fv, Fi, Fw, Gv, Gi = self.blocks(t, x)
         self.stats["jac"] += 1
         T = self.kron_T()
@@ -430,7 +446,8 @@ class System:
         J = bd(Fv).toarray() + bd(Fi) @ Tr
         if self.sa.adj:
             J = J + bd(Fw) @ (Tr.T @ (bd(Gv).toarray() + bd(Gi) @ Tr))
-        # states are 2 per converter in converter order for all current controllers
+        if not partial:
+            self._check_jac_complete()
         perm = np.concatenate([[self.sa.off[k], self.sa.off[k] + 1] for k in range(nc)])
         Jx = np.zeros((self.nx, self.nx))
         Jx[np.ix_(perm, perm)] = J

@@ -22,6 +22,8 @@ CONFIGS = [
     ("ph-lvoc", {"gradient": "network"}),
     ("dvoc", {"phi": "quadratic"}),
     ("dvoc", {"phi": "linear"}),
+    ("ph15", {"s_q_mode": "boundary"}),
+    ("ph15", {"s_q_mode": "plus"}),
 ]
 
 

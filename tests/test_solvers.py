@@ -104,3 +104,31 @@ def test_failed_run_keeps_partial_data(tmp_path):
     back = gf.open_run(out, "short")
     assert back.status == "failed" and "maximum number of steps" in back.message
     assert np.array_equal(back.x, run.x)
+
+
+def test_rodas4_on_the_dae_form_matches_dopri5(rand_case):
+    """The compiled stiff solver integrates states + node voltages with the sparse Jacobian."""
+    case = rand_case(17, n_bus=8, n_conv=3)
+    ev = [gf.LoadChange(0.2, scale=1.3), gf.BusFault(0.5, case.buses.names[2], x=0.01, duration=0.1)]
+    a = gf.simulate(case, "dvoc", t_end=1.5, events=ev, rtol=1e-9, atol=1e-11, dt_out=0.01)
+    b = gf.simulate(case, "dvoc", t_end=1.5, events=ev, solver="rodas4", rtol=1e-7, atol=1e-9,
+                    dt_out=0.01)
+    assert b.solver["name"] == "rodas4" and b.stats["jac"] > 0 and b.stats["lu"] >= b.stats["jac"]
+    assert np.max(np.abs(a.x - b.x)) < 1e-5
+
+
+def test_numba_cache_guard(tmp_path, monkeypatch):
+    """A source change anywhere in the package deletes the package's numba cache files."""
+    from gridforming import _numba_cache as nc
+
+    pkg = tmp_path / "pkg"
+    (pkg / "__pycache__").mkdir(parents=True)
+    (pkg / "a.py").write_text("x = 1\n")
+    monkeypatch.setattr(nc, "PKG", pkg)
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    nc.ensure_consistent()
+    cached = pkg / "__pycache__" / "a.f-1.py311.nbi"
+    cached.write_text("stale")
+    assert nc.ensure_consistent() is False and cached.exists()  # nothing changed
+    (pkg / "a.py").write_text("x = 2\n")
+    assert nc.ensure_consistent() is True and not cached.exists()

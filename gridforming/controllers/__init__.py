@@ -11,10 +11,10 @@ from __future__ import annotations
 import numba as nb
 
 from ..errors import InputError
-from . import dvoc, ph_lvoc
+from . import dvoc, ph15, ph_lvoc
 from .base import Param, param_table
 
-_MODULES = (ph_lvoc, dvoc)  # the registry: code = position
+_MODULES = (ph_lvoc, dvoc, ph15)  # the registry: code = position
 CONTROLLERS = {m.NAME: m for m in _MODULES}
 CODES = {m.NAME: c for c, m in enumerate(_MODULES)}
 
@@ -35,6 +35,8 @@ def dispatch_rhs(code, x, dx, idx, off, v, i, w, P):
         ph_lvoc.rhs(x, dx, idx, off, v, i, w, P)
     elif code == 1:
         dvoc.rhs(x, dx, idx, off, v, i, w, P)
+    elif code == 2:
+        ph15.rhs(x, dx, idx, off, v, i, w, P)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -43,6 +45,8 @@ def dispatch_cotangent(code, x, idx, off, v, i, P, g):
         ph_lvoc.cotangent(x, idx, off, v, i, P, g)
     elif code == 1:
         dvoc.cotangent(x, idx, off, v, i, P, g)
+    elif code == 2:
+        ph15.cotangent(x, idx, off, v, i, P, g)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -51,6 +55,8 @@ def dispatch_jac(code, x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi):
         ph_lvoc.jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi)
     elif code == 1:
         dvoc.jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi)
+    elif code == 2:
+        ph15.jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -59,6 +65,8 @@ def dispatch_energy(code, idx, v, i, P, out):
         ph_lvoc.energy(idx, v, i, P, out)
     elif code == 1:
         dvoc.energy(idx, v, i, P, out)
+    elif code == 2:
+        ph15.energy(idx, v, i, P, out)
 
 
 __all__ = ["CONTROLLERS", "CODES", "get", "Param", "param_table"]

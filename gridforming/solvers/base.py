@@ -46,6 +46,11 @@ class Problem:
     jac: Callable | None = None
     mass: object | None = None
     kernel: tuple | None = None  # (numba function f(t, x, dx, args), args)
+    # optional, for the compiled stiff solver (solvers/rosenbrock.py):
+    jac_kernel: tuple | None = None  # (numba function j(t, x, vals, args), args): vals = df/dx nonzeros
+    jac_pattern: tuple | None = None  # (indptr, indices, n): fixed CSC pattern of df/dx (vals order)
+    mass_diag: np.ndarray | None = None  # diagonal of a constant diagonal M (1 differential, 0 algebraic)
+    autonomous: bool = False  # True: df/dt = 0 is assumed; False: solvers that need df/dt difference it
 
 
 @dataclass

@@ -1,0 +1,577 @@
+"""Compiled Rodas4: a stiffly accurate Rosenbrock method for M x' = f(t, x); the step loop in numba.
+
+What the solver sees (never the system):
+
+* ``problem.kernel = (f, args)``: numba function ``f(t, x, dx, args)`` writing f(t, x) into ``dx``;
+* ``problem.jac_kernel = (j, jargs)``: numba function ``j(t, x, vals, jargs)`` writing the nonzero
+  values of df/dx into ``vals`` (length ``indptr[n]``), in the order of
+* ``problem.jac_pattern = (indptr, indices, n)``: a FIXED CSC pattern of df/dx (column k holds the
+  rows ``indices[indptr[k]:indptr[k + 1]]``; duplicates are summed; the pattern need not contain the
+  diagonal).  The pattern must be the same at every call; values outside it are not seen;
+* ``problem.mass_diag``: the diagonal of the constant mass matrix M (1 for differential, 0 for
+  algebraic rows: semi-explicit index-1 DAEs 0 = g(t, x)), or ``problem.mass`` as a diagonal matrix,
+  or neither (M = I);
+* ``problem.autonomous``: True if f does not depend on t explicitly (df/dt = 0); otherwise df/dt is
+  a forward difference ``(f(t + dt, x) - f(t, x)) / dt`` with ``dt = sqrt(eps max(1e-5, |t|))`` (as
+  Hairer's RODAS), at every step start: one extra RHS evaluation per step.  For an
+  algebraic row 0 = y - s(t) this term is what lets the stages follow s(t).
+
+Method: Rodas4 of Hairer & Wanner (Solving Ordinary Differential Equations II, 2nd ed., Springer
+1996, Sects. IV.7 and VI.4; their code ``rodas.f``, METH = 1), 6 stages, order 4 with an
+embedded order-3 solution, L-stable, stiffly accurate (both solutions are stage values, so the
+algebraic equations are met at the step ends) and of order 4 for index-1 DAEs.  In Hairer's
+transformed variables, with W = M / (h gamma) - J, J = df/dx(t_n, x_n), f_t = df/dt(t_n, x_n):
+
+    W k_i = f(t_n + c_i h, x_n + sum_{j<i} a_ij k_j) + h d_i f_t + M sum_{j<i} (c_ij / h) k_j,
+    x_{n+1} = x_n + sum_{j<5} a_6j k_j + k_5 + k_6       (= stage-6 argument + k_6),
+    error estimate: k_6 (the embedded solution is the stage-6 argument).
+
+Coefficients (a_ij, c_ij, c_i, d_i and the dense-output matrix h_ij) as printed in Hairer's
+``rodas.f`` (subroutine ROCOE) and in OrdinaryDiffEq.jl's ``Rodas4Tableau``
+(src/tableaus/rosenbrock_tableaus.jl); the two agree to all digits.  They were checked here by
+transforming to the standard form (Gamma = (diag(1/gamma) - C)^-1, alpha = A Gamma, b = m Gamma):
+the eight order-4 conditions hold to 1e-15, the embedded ones to order 3, and
+``tests/test_rosenbrock.py`` measures the orders.  Dense output: Hairer's continuous extension of
+order 3, x(t_n + theta h) = (1 - theta) x_n + theta (x_{n+1} + (1 - theta) (H_1 + theta H_2)),
+H_r = sum_{j<5} h_rj k_j.
+
+Step control: error norm RMS of err_i / (atol + rtol max(|x_i|, |x_new,i|)),
+h_new = h min(5, max(0.2, 0.9 err^-1/4)), no growth right after a rejection; a non-finite trial
+step is rejected with h / 5.
+
+Linear algebra: W lives in the pattern of J union the diagonal; its ordering (minimum degree) and
+symbolic LU are computed once in Python (:class:`~gridforming.network.sparse_lu.Symbolic`) and
+reused for every pattern-equal problem; each step refactors numerically without pivoting
+(``sparse_lu._numeric``) after equilibrating the rows (max |W_ij| = 1 per row).  J is evaluated once
+per step at its start; a rejected step reuses J (and f, f_t) and only refactors with the new h; W is
+not refactored when neither J nor h changed.  A small pivot (|u_jj| <= 1e-13 after row scaling)
+rejects the step (counted in steps and rejected) with h / 4; after 8 such failures in a row the
+segment ends with status 4.  No
+pivoting means the algebraic block must factor in the fill-reducing order (true for network
+equations with nonzero diagonal; a structurally zero algebraic diagonal may fail).
+
+Option ``jac_reuse`` (default False): keep J across accepted steps while the controller is happy
+(the step was accepted with err <= 0.5, J is at most 20 accepted steps old, and no step with a stale
+J was rejected recently).  A rejected step with a stale J is retried at the same h with a fresh J,
+and reuse is then suspended for 1, 2, 4, ... 64 accepted steps.  f_t is still differenced at every
+step.  Trade-off: Rodas4 is not a W-method, so with a stale J neither its order 4 nor the quality of
+its error estimate is guaranteed; only the step-size controller keeps the error in check (more,
+smaller steps if J drifts).  W changes with h anyway, so the LU is not saved.  On the test problems
+it saves 10-25 % of the Jacobians for a few % more steps; it pays only when a Jacobian costs much
+more than the extra steps.
+
+Like :mod:`.dopri5`, the loop :func:`rodas4_core` is inlined into entries: :func:`rodas4_integrate`
+(generic, compiled per process for each kernel pair) and cached entries bound to a kernel pair,
+registered with :func:`register_entry` (numba cannot cache a function that takes another compiled
+function as an argument).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+import scipy.sparse as sp
+
+from ..network.sparse_lu import Symbolic, _numeric
+from .base import STATUS_TEXT, Problem, SegmentResult, Solver
+
+GAMMA = 0.25
+# transformed coefficients (Hairer's rodas.f, METH = 1): row i = stage i (0-based)
+_A = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [1.544, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [0.9466785280815826, 0.2557011698983284, 0.0, 0.0, 0.0, 0.0],
+    [3.314825187068521, 2.896124015972201, 0.9986419139977817, 0.0, 0.0, 0.0],
+    [1.221224509226641, 6.019134481288629, 12.53708332932087, -0.6878860361058950, 0.0, 0.0],
+    [1.221224509226641, 6.019134481288629, 12.53708332932087, -0.6878860361058950, 1.0, 0.0],
+])
+_C = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [-5.6688, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [-2.430093356833875, -0.2063599157091915, 0.0, 0.0, 0.0, 0.0],
+    [-0.1073529058151375, -9.594562251023355, -20.47028614809616, 0.0, 0.0, 0.0],
+    [7.496443313967647, -10.24680431464352, -33.99990352819905, 11.70890893206160, 0.0, 0.0],
+    [8.083246795921522, -7.981132988064893, -31.52159432874371, 16.31930543123136,
+     -6.058818238834054, 0.0],
+])
+_CT = np.array([0.0, 0.386, 0.21, 0.63, 1.0, 1.0])  # stage times c_i
+_D = np.array([0.25, -0.1043, 0.1035, -0.0362, 0.0, 0.0])  # d_i = sum_j gamma_ij
+_B = np.array([1.221224509226641, 6.019134481288629, 12.53708332932087, -0.6878860361058950, 1.0, 1.0])
+_E = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+_H = np.array([
+    [10.12623508344586, -7.487995877610167, -34.80091861555747, -7.992771707568823,
+     1.025137723295662, 0.0],
+    [-0.6762803392801253, 6.087714651680015, 16.43084320892478, 24.76722511418386,
+     -6.594389125716872, 0.0],
+])
+# one array for the compiled loop: rows A (0-5), C (6-11), c (12), d (13), b (14), e (15), H (16-17),
+# gamma (18, 0)
+TABLEAU = np.vstack([_A, _C, _CT, _D, _B, _E, _H, np.r_[GAMMA, np.zeros(5)]])
+
+PIVOT_TOL = 1e-13  # on row-equilibrated W
+MAX_PIVOT_FAILS = 8
+JAC_REUSE_ERR = 0.5  # jac_reuse: keep J after an accepted step with err <= this ...
+JAC_MAX_AGE = 20  # ... for at most this many accepted steps
+# counters layout
+_STEPS, _ACC, _REJ, _RHS, _JAC, _LU = range(6)
+
+
+@nb.njit(cache=True, nogil=True)
+def _norm(e, x, xn, rtol, atol):
+    s = 0.0
+    n = len(e)
+    for i in range(n):
+        sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
+        r = e[i] / sc
+        s += r * r
+    return np.sqrt(s / max(n, 1))
+
+
+@nb.njit(cache=True, nogil=True)
+def _build_w(n, h, gamma, Jv, jmap, dpos, mass_q, Wp, Wi, Wx, rs):
+    """W = M / (h gamma) - J in the permuted pattern, rows scaled to max |W_ij| = 1 (scale in rs)."""
+    for p in range(len(Wx)):
+        Wx[p] = 0.0
+    for k in range(len(Jv)):
+        Wx[jmap[k]] -= Jv[k]
+    s = 1.0 / (h * gamma)
+    for i in range(n):
+        Wx[dpos[i]] += mass_q[i] * s
+        rs[i] = 0.0
+    for j in range(n):
+        for p in range(Wp[j], Wp[j + 1]):
+            a = abs(Wx[p])
+            if a > rs[Wi[p]]:
+                rs[Wi[p]] = a
+    for i in range(n):
+        rs[i] = 1.0 / rs[i] if rs[i] > 0.0 and np.isfinite(rs[i]) else 1.0
+    for j in range(n):
+        for p in range(Wp[j], Wp[j + 1]):
+            Wx[p] *= rs[Wi[p]]
+
+
+@nb.njit(cache=True, nogil=True)
+def _lu_solve(n, q, rs, Lp, Li, Lx, Up, Ui, Ux, Udi, b, y, out):
+    """out = W^-1 b with D W[q][:, q] = L U (D = diag(rs)); Udi holds 1 / diag(U)."""
+    for i in range(n):
+        y[i] = b[q[i]] * rs[i]
+    for j in range(n):  # unit lower, column oriented
+        yj = y[j]
+        if yj != 0.0:
+            for p in range(Lp[j], Lp[j + 1]):
+                y[Li[p]] -= Lx[p] * yj
+    for j in range(n - 1, -1, -1):  # upper, column oriented
+        yj = y[j] * Udi[j]
+        y[j] = yj
+        if yj != 0.0:
+            for p in range(Up[j], Up[j + 1]):
+                y[Ui[p]] -= Ux[p] * yj
+    for j in range(n):
+        out[q[j]] = y[j]
+
+
+@nb.njit(nogil=True, inline="always")
+def rodas4_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps,
+                autonomous, jac_reuse, mass, st, tab, counters):
+    """Integrate M x' = f over [t0, t1]; fill X_out at t_out (sorted, in (t0, t1]).
+
+    Returns (status, t, x, h, n_filled, bad_column); counters: [steps, accepted, rejected, rhs,
+    jac, lu].  ``st`` = :attr:`Structure.arrays`: q (new position -> old index), jmap (J value k
+    -> position in W's permuted CSC data), dpos (permuted diagonal positions), W's pattern (Wp,
+    Wi) and the symbolic LU (Lp, Li, Up, Ui).  ``tab`` = :data:`TABLEAU`.
+    (At most 30 parameters: CPython passes longer calls as *args, which numba cannot inline.)
+    """
+    q, jmap, dpos, Wp, Wi, Lp, Li, Up, Ui = st
+    A = tab[0:6]
+    C = tab[6:12]
+    CT = tab[12]
+    D = tab[13]
+    B = tab[14]
+    E = tab[15]
+    H = tab[16:18]
+    gamma = tab[18, 0]
+    n = len(x0)
+    x = x0.copy()
+    mass_q = np.empty(n)
+    for i in range(n):
+        mass_q[i] = mass[q[i]]
+    Jv = np.zeros(len(jmap))
+    Wx = np.zeros(len(Wi))
+    Lx = np.zeros(len(Li))
+    Ux = np.zeros(len(Ui))
+    Ud = np.zeros(n)
+    rs = np.ones(n)
+    work = np.zeros(n)  # _numeric's scatter vector: all zeros between factorizations
+    y = np.zeros(n)  # solve workspace
+    K = np.zeros((6, n))
+    f0 = np.empty(n)
+    ft = np.zeros(n)
+    fu = np.empty(n)
+    u = np.empty(n)
+    r = np.empty(n)
+    xn = np.empty(n)
+    err = np.empty(n)
+    t = t0
+    fun(t, x, f0, args)
+    counters[_RHS] += 1
+    span = t1 - t0
+    if span <= 0.0:
+        h = 0.0
+    elif not (h0 > 0.0 and np.isfinite(h0)):
+        # Hairer's initial step heuristic on the differential rows (explicit Euler probe)
+        s0 = 0.0
+        s1 = 0.0
+        for i in range(n):
+            sc = atol + rtol * abs(x[i])
+            s0 += (x[i] / sc) ** 2
+            s1 += (mass[i] * f0[i] / sc) ** 2
+        d0 = np.sqrt(s0 / max(n, 1))
+        d1 = np.sqrt(s1 / max(n, 1))
+        if d0 < 1e-5 or d1 < 1e-5:
+            h = 1e-6
+        else:
+            h = 0.01 * d0 / d1
+        h = min(h, span, hmax)
+        for i in range(n):
+            u[i] = x[i] + h * mass[i] * f0[i]
+        fun(t + h, u, fu, args)
+        counters[_RHS] += 1
+        s2 = 0.0
+        for i in range(n):
+            sc = atol + rtol * abs(x[i])
+            s2 += ((fu[i] - f0[i]) / sc) ** 2
+        d2 = np.sqrt(s2 / max(n, 1)) / h
+        if d1 <= 1e-15 and d2 <= 1e-15:
+            h1 = max(1e-6, h * 1e-3)
+        else:
+            h1 = (0.01 / max(d1, d2)) ** 0.2
+        h = min(100 * h, h1)
+        if not (h > 0.0 and np.isfinite(h)):
+            h = 1e-6 * span
+    else:
+        h = h0
+    h = min(h, hmax, max(span, 0.0))
+    jout = 0
+    nout = len(t_out)
+    while jout < nout and t_out[jout] <= t0:  # outside the contract: the initial state
+        for i in range(n):
+            X_out[jout, i] = x0[i]
+        jout += 1
+    have_jac = False  # J available (at the current point, or stale if jac_reuse)
+    have_ft = False  # f_t at the current point
+    stale = False  # J from an earlier point
+    h_lu = -1.0  # h of the current factorization; < 0: none valid
+    pivot_fails = 0
+    cool = 0  # jac_reuse: accepted steps with a fresh J still required after a stale-J rejection
+    cool_len = 1
+    jac_age = 0  # accepted steps since J was evaluated
+    bad_col = -1
+    just_rejected = False
+    status = 0
+    hmin_rel = 1e-14
+    eps = 2.220446049250313e-16
+    while t < t1:
+        if counters[_STEPS] >= max_steps:
+            status = 1
+            break
+        if h < hmin_rel * max(abs(t), 1.0):
+            status = 2
+            break
+        last = False
+        if t + h >= t1 or t + 1.0000001 * h >= t1:
+            h = t1 - t
+            last = True
+        if not have_jac:
+            jfun(t, x, Jv, jargs)
+            counters[_JAC] += 1
+            have_jac = True
+            stale = False
+            jac_age = 0
+            h_lu = -1.0
+        if not have_ft:
+            if not autonomous:
+                dt = np.sqrt(eps * max(1e-5, abs(t)))
+                dt = (t + dt) - t  # exactly representable
+                fun(t + dt, x, fu, args)
+                counters[_RHS] += 1
+                for i in range(n):
+                    ft[i] = (fu[i] - f0[i]) / dt
+            have_ft = True
+        if h != h_lu:
+            _build_w(n, h, gamma, Jv, jmap, dpos, mass_q, Wp, Wi, Wx, rs)
+            bad = _numeric(n, Wp, Wi, Wx, Lp, Li, Up, Ui, Lx, Ux, Ud, work, PIVOT_TOL)
+            counters[_LU] += 1
+            if bad >= 0:
+                h_lu = -1.0
+                bad_col = q[bad]
+                pivot_fails += 1
+                if pivot_fails > MAX_PIVOT_FAILS:
+                    status = 4
+                    break
+                if stale:
+                    have_jac = False
+                counters[_STEPS] += 1
+                counters[_REJ] += 1
+                h *= 0.25
+                just_rejected = True
+                continue
+            for i in range(n):
+                Ud[i] = 1.0 / Ud[i]
+            h_lu = h
+            pivot_fails = 0
+        # stages
+        for s in range(6):
+            if s == 0:
+                for i in range(n):
+                    fu[i] = f0[i]
+            else:
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(s):
+                        acc += A[s, j] * K[j, i]
+                    u[i] = x[i] + acc
+                fun(t + CT[s] * h, u, fu, args)
+            hd = h * D[s]
+            for i in range(n):
+                acc = 0.0
+                for j in range(s):
+                    acc += C[s, j] * K[j, i]
+                r[i] = fu[i] + hd * ft[i] + mass[i] * (acc / h)
+            _lu_solve(n, q, rs, Lp, Li, Lx, Up, Ui, Ux, Ud, r, y, K[s])
+        counters[_RHS] += 5
+        counters[_STEPS] += 1
+        for i in range(n):
+            acc = 0.0
+            ea = 0.0
+            for j in range(6):
+                acc += B[j] * K[j, i]
+                ea += E[j] * K[j, i]
+            xn[i] = x[i] + acc
+            err[i] = ea
+        en = _norm(err, x, xn, rtol, atol)
+        if not np.isfinite(en):
+            finite = True
+            for i in range(n):
+                if not np.isfinite(xn[i]):
+                    finite = False
+            if h < 1e-10 * max(span, 1e-300) and not finite:
+                status = 3
+                break
+            counters[_REJ] += 1
+            just_rejected = True
+            if stale:  # retry with a fresh J first, at the same h
+                have_jac = False
+                cool_len = min(2 * cool_len, 64)
+                cool = cool_len
+            else:
+                h *= 0.2
+            continue
+        if en <= 1.0:
+            tn = t1 if last else t + h
+            # dense output for requested times in (t, tn]
+            while jout < nout and t_out[jout] <= tn:
+                th = (t_out[jout] - t) / h
+                th1 = 1.0 - th
+                for i in range(n):
+                    h1 = 0.0
+                    h2 = 0.0
+                    for j in range(5):
+                        h1 += H[0, j] * K[j, i]
+                        h2 += H[1, j] * K[j, i]
+                    X_out[jout, i] = th1 * x[i] + th * (xn[i] + th1 * (h1 + th * h2))
+                jout += 1
+            t = tn
+            for i in range(n):
+                x[i] = xn[i]
+            counters[_ACC] += 1
+            if en == 0.0:
+                fac = 5.0
+            else:
+                fac = min(5.0, 0.9 * en ** (-0.25))
+            if just_rejected:
+                fac = min(fac, 1.0)
+            just_rejected = False
+            h_next = min(h * max(fac, 0.2), hmax)
+            if t < t1:
+                fun(t, x, f0, args)
+                counters[_RHS] += 1
+                have_ft = False
+                jac_age += 1
+                if jac_reuse and cool == 0 and en <= JAC_REUSE_ERR and jac_age < JAC_MAX_AGE:
+                    stale = True
+                else:
+                    have_jac = False
+                    if cool > 0:
+                        cool -= 1
+            h = h_next
+        else:
+            counters[_REJ] += 1
+            just_rejected = True
+            if stale:  # a stale J may be the cause: retry with a fresh one at the same h
+                have_jac = False
+                cool_len = min(2 * cool_len, 64)
+                cool = cool_len
+            else:
+                h *= max(0.2, 0.9 * en ** (-0.25))
+    if status == 0:
+        # requested times that round-off put a hair beyond t1
+        while jout < nout and t_out[jout] <= t1 + 1e-12 * max(1.0, abs(t1)):
+            for i in range(n):
+                X_out[jout, i] = x[i]
+            jout += 1
+    return status, t, x, h, jout, bad_col
+
+
+@nb.njit(nogil=True)
+def rodas4_integrate(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax,
+                     max_steps, autonomous, jac_reuse, mass, st, tab, counters):
+    """Generic entry for any kernel pair (compiled per process, not cached)."""
+    return rodas4_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax,
+                       max_steps, autonomous, jac_reuse, mass, st, tab, counters)
+
+
+_ENTRIES: dict = {}
+
+
+def register_entry(fun, jfun, entry) -> None:
+    """Register a cached ``entry(args, jargs, t0, ...)`` = :func:`rodas4_core` bound to (fun, jfun).
+
+    Example (in the module that defines the kernels)::
+
+        @nb.njit(cache=True, nogil=True)
+        def _rodas4_mine(args, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps,
+                         autonomous, jac_reuse, mass, st, tab, counters):
+            return rodas4_core(my_f, args, my_j, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0,
+                               hmax, max_steps, autonomous, jac_reuse, mass, st, tab, counters)
+
+        register_entry(my_f, my_j, _rodas4_mine)
+    """
+    _ENTRIES[(fun, jfun)] = entry
+
+
+class Structure:
+    """Ordering, symbolic LU and index maps for W = M / (h gamma) - J in a fixed pattern of J."""
+
+    def __init__(self, indptr, indices, n: int):
+        indptr = np.ascontiguousarray(indptr, np.int64)
+        indices = np.ascontiguousarray(indices, np.int64)
+        n = int(n)
+        if indptr.shape != (n + 1,) or indptr[0] != 0 or np.any(np.diff(indptr) < 0):
+            raise ValueError(f"jac_pattern: indptr must be a nondecreasing array of n + 1 = {n + 1} "
+                             "entries starting at 0")
+        nnz = int(indptr[-1])
+        if len(indices) < nnz or (nnz and (indices[:nnz].min() < 0 or indices[:nnz].max() >= n)):
+            raise ValueError("jac_pattern: indices must hold indptr[n] row indices in [0, n)")
+        self.n = n
+        self.indptr = indptr.copy()
+        self.indices = indices[:nnz].copy()
+        cols = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
+        rows = self.indices
+        S = sp.csc_matrix((np.ones(nnz), (rows, cols)), shape=(n, n)) + sp.identity(n, format="csc")
+        S = S.tocsc()
+        S.sum_duplicates()
+        S.data[:] = 1.0
+        sym = Symbolic.of(S)
+        self.symbolic = sym
+        p, q = sym.p, sym.q
+        Sq = S[q][:, q].tocsc()
+        Sq.sort_indices()
+        self.q = np.ascontiguousarray(q, np.int64)
+        self.Wp = Sq.indptr.astype(np.int64)
+        self.Wi = Sq.indices.astype(np.int64)
+        keys = np.repeat(np.arange(n, dtype=np.int64), np.diff(self.Wp)) * n + self.Wi
+        self.jmap = np.searchsorted(keys, p[cols] * n + p[rows]).astype(np.int64)
+        d = np.arange(n, dtype=np.int64)
+        self.dpos = np.searchsorted(keys, d * n + d).astype(np.int64)
+        self.Lp, self.Li, self.Up, self.Ui = sym.Lp, sym.Li, sym.Up, sym.Ui
+
+    def same(self, indptr, indices, n) -> bool:
+        return (int(n) == self.n and len(indptr) == n + 1 and np.array_equal(indptr, self.indptr)
+                and np.array_equal(np.asarray(indices)[:len(self.indices)], self.indices))
+
+    @property
+    def arrays(self) -> tuple:
+        return self.q, self.jmap, self.dpos, self.Wp, self.Wi, self.Lp, self.Li, self.Up, self.Ui
+
+
+def _mass_diag(problem: Problem) -> np.ndarray:
+    n = problem.n
+    if problem.mass_diag is not None:
+        m = np.ascontiguousarray(problem.mass_diag, float)
+    elif problem.mass is not None:
+        M = sp.csr_matrix(problem.mass)
+        if M.shape != (n, n) or (M - sp.diags(M.diagonal())).count_nonzero():
+            raise ValueError("Rodas4 needs a diagonal mass matrix (give problem.mass_diag)")
+        m = np.ascontiguousarray(M.diagonal(), float)
+    else:
+        m = np.ones(n)
+    if m.shape != (n,) or not np.all(np.isfinite(m)):
+        raise ValueError(f"mass_diag must hold {n} finite values, got shape {m.shape}")
+    return m
+
+
+class Rodas4(Solver):
+    """Adaptive Rodas4 (stiff, index-1 DAEs with diagonal M), compiled.
+
+    Needs ``problem.kernel``, ``problem.jac_kernel`` and ``problem.jac_pattern`` (see the module
+    docstring).  Options: ``max_step`` (s, default: no limit), ``max_steps`` (budget over all
+    ``integrate`` calls since the last :meth:`reset`, default 10_000_000), ``first_step`` (s,
+    default: the caller's ``h0``, else automatic), ``jac_reuse`` (bool, default False).
+    """
+
+    name = "rodas4"
+    OPTIONS = ("max_step", "max_steps", "first_step", "jac_reuse")
+    _used = 0
+    _structure: Structure | None = None
+
+    def reset(self) -> None:
+        self._used = 0
+
+    def structure(self, problem: Problem) -> Structure:
+        indptr, indices, n = problem.jac_pattern
+        if int(n) != problem.n:
+            raise ValueError(f"jac_pattern is for n = {n}, the problem has n = {problem.n}")
+        st = self._structure
+        if st is None or not st.same(indptr, indices, n):
+            st = Structure(indptr, indices, n)
+            self._structure = st
+        return st
+
+    def integrate(self, problem: Problem, t0, t1, x0, t_out, h0: float = 0.0) -> SegmentResult:
+        if problem.kernel is None or problem.jac_kernel is None or problem.jac_pattern is None:
+            raise TypeError("Rodas4 needs compiled kernels: problem.kernel, problem.jac_kernel and "
+                            "problem.jac_pattern")
+        fun, args = problem.kernel
+        jfun, jargs = problem.jac_kernel
+        st = self.structure(problem)
+        mass = _mass_diag(problem)
+        x0 = np.ascontiguousarray(x0, float)
+        if x0.shape != (problem.n,):
+            raise ValueError(f"x0 must have {problem.n} entries, got shape {x0.shape}")
+        t_out = np.ascontiguousarray(t_out, float)
+        X = np.zeros((len(t_out), problem.n))
+        cnt = np.zeros(6, np.int64)
+        first = float(self.options.get("first_step", 0.0) or h0)
+        rest = (float(t0), float(t1), x0, t_out, X, self.rtol, self.atol, first,
+                float(self.options.get("max_step", np.inf)),
+                int(self.options.get("max_steps", 10_000_000)) - self._used,
+                bool(problem.autonomous), bool(self.options.get("jac_reuse", False)), mass,
+                st.arrays, TABLEAU, cnt)
+        entry = _ENTRIES.get((fun, jfun))
+        if entry is not None:
+            status, t, x, h, nfill, bad = entry(args, jargs, *rest)
+        else:
+            status, t, x, h, nfill, bad = rodas4_integrate(fun, args, jfun, jargs, *rest)
+        self._used += int(cnt[_STEPS])
+        counters = {"steps": int(cnt[_STEPS]), "accepted": int(cnt[_ACC]), "rejected": int(cnt[_REJ]),
+                    "rhs": int(cnt[_RHS]), "jac": int(cnt[_JAC]), "lu": int(cnt[_LU])}
+        status = int(status)
+        if status == 0:
+            msg = ""
+        elif status == 4:
+            msg = (f"{STATUS_TEXT[4]}: the iteration matrix M/(h gamma) - J is singular (small pivot "
+                   f"for state {int(bad)} after {MAX_PIVOT_FAILS} step-size reductions); "
+                   "the DAE may not be index 1 or its algebraic block is singular")
+        else:
+            msg = STATUS_TEXT.get(status, "failed")
+        return SegmentResult(X[:nfill], int(nfill), float(t), x, status, float(h), counters, msg)
