@@ -32,7 +32,7 @@ from .solvers.rosenbrock import register_entry, rodas4_core
 
 DaeArrays = namedtuple("DaeArrays", [
     "nx", "nB", "Yp", "Yi", "Yx", "posA", "posB", "posC", "const_pos", "const_val",
-    "Fv", "Fi", "Fw", "Gv", "Gi", "VB",
+    "Fv", "Fi", "Fw", "Gv", "Gi", "VB", "Jxx", "Jxi", "ns",
 ])
 
 
@@ -67,8 +67,8 @@ def dae_kernel(t, z, dz, args):
     for k in range(sa.nc):
         if sa.active[k] == 0.0:
             o = sa.off[k]
-            dz[o] = 0.0
-            dz[o + 1] = 0.0
+            for q in range(dae.ns[k]):
+                dz[o + q] = 0.0
     VB = dae.VB
     for j in range(dae.nB):
         g = 0j
@@ -99,33 +99,42 @@ def dae_jac_kernel(t, z, vals, args):
                          dae.Fv, dae.Fi, dae.Fw, dae.Gv, dae.Gi)
     for p in range(len(dae.const_pos)):
         vals[dae.const_pos[p]] = dae.const_val[p]
+    NS = dae.Jxx.shape[1]
+    for k in range(sa.nc):
+        for p in range(NS):
+            for q in range(NS):
+                dae.Jxx[k, p, q] = 0.0
+            dae.Jxi[k, p, 0] = 0.0
+            dae.Jxi[k, p, 1] = 0.0
+        for p in range(2):
+            for q in range(2):
+                dae.Jxx[k, p, q] = dae.Fv[k, p, q]
+                dae.Jxi[k, p, q] = dae.Fi[k, p, q]
+    if NS > 2:
+        for gi in range(len(sa.codes)):
+            idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
+            ctl.dispatch_jac_extra(sa.codes[gi], xs, idx, sa.off, buf.v, buf.iconv, sa.P, dae.Jxx,
+                                   dae.Jxi)
     for k in range(sa.nc):
         on = sa.active[k] != 0.0
         c = net.ycs[k]
         cr = c.real
         ci = c.imag
-        Fv = dae.Fv[k]
-        Fi = dae.Fi[k]
-        # Fi @ [[cr, -ci], [ci, cr]]
-        m00 = Fi[0, 0] * cr + Fi[0, 1] * ci
-        m01 = -Fi[0, 0] * ci + Fi[0, 1] * cr
-        m10 = Fi[1, 0] * cr + Fi[1, 1] * ci
-        m11 = -Fi[1, 0] * ci + Fi[1, 1] * cr
-        if on:
-            vals[dae.posA[k, 0]] = Fv[0, 0] + m00
-            vals[dae.posA[k, 1]] = Fv[0, 1] + m01
-            vals[dae.posA[k, 2]] = Fv[1, 0] + m10
-            vals[dae.posA[k, 3]] = Fv[1, 1] + m11
-        else:
-            vals[dae.posA[k, 0]] = 0.0
-            vals[dae.posA[k, 1]] = 0.0
-            vals[dae.posA[k, 2]] = 0.0
-            vals[dae.posA[k, 3]] = 0.0
-        if dae.posB[k, 0] >= 0:
-            vals[dae.posB[k, 0]] = -m00 if on else 0.0
-            vals[dae.posB[k, 1]] = -m01 if on else 0.0
-            vals[dae.posB[k, 2]] = -m10 if on else 0.0
-            vals[dae.posB[k, 3]] = -m11 if on else 0.0
+        n_k = dae.ns[k]
+        for p in range(n_k):
+            # Jxi[p] @ [[cr, -ci], [ci, cr]]: the current's dependence on v_k (+) and V_pcc (-)
+            m0 = dae.Jxi[k, p, 0] * cr + dae.Jxi[k, p, 1] * ci
+            m1 = -dae.Jxi[k, p, 0] * ci + dae.Jxi[k, p, 1] * cr
+            for q in range(n_k):
+                val = dae.Jxx[k, p, q]
+                if q == 0:
+                    val += m0
+                elif q == 1:
+                    val += m1
+                vals[dae.posA[k, p * NS + q]] = val if on else 0.0
+            if dae.posB[k, 2 * p] >= 0:
+                vals[dae.posB[k, 2 * p]] = -m0 if on else 0.0
+                vals[dae.posB[k, 2 * p + 1]] = -m1 if on else 0.0
 
 
 class DaeForm:
@@ -146,19 +155,22 @@ class DaeForm:
         tags: list = []  # (kind, k, entry) for variable entries; ("c", value) for constants
         const_vals: list = []
 
-        def block(r0, c0, tag_kind, k):
-            for p in range(2):
-                for q in range(2):
+        ns = np.array([len(m.STATES) for m in system.modules], np.int64)
+        NS = int(ns.max())
+
+        def block(r0, c0, tag_kind, k, nr, ncol, stride):
+            for p in range(nr):
+                for q in range(ncol):
                     rows.append(r0 + p)
                     cols.append(c0 + q)
-                    tags.append((tag_kind, k, 2 * p + q))
+                    tags.append((tag_kind, k, stride * p + q))
 
         for k in range(int(sa.nc)):
             o = int(sa.off[k])
-            block(o, o, "A", k)
+            block(o, o, "A", k, ns[k], ns[k], NS)
             jb = int(a.pcc_b[k])
             if jb >= 0:
-                block(o, nx + 2 * jb, "B", k)
+                block(o, nx + 2 * jb, "B", k, ns[k], 2, 2)
                 yk = -a.yc[k] if sa.active[k] != 0.0 else 0.0
                 blk = np.array([[yk.real, -yk.imag], [yk.imag, yk.real]])
                 for p in range(2):
@@ -189,8 +201,8 @@ class DaeForm:
         indptr = np.cumsum(indptr)
         self.pattern = (indptr, sr.astype(np.int64), n)
         nc = int(sa.nc)
-        posA = -np.ones((nc, 4), np.int64)
-        posB = -np.ones((nc, 4), np.int64)
+        posA = -np.ones((nc, NS * NS), np.int64)
+        posB = -np.ones((nc, 2 * NS), np.int64)
         cpos = []
         cval = []
         for e, (kind, k, ent) in enumerate(tags):
@@ -209,7 +221,8 @@ class DaeForm:
             Yi=Ycsr.indices.astype(np.int64), Yx=Ycsr.data.astype(complex), posA=posA, posB=posB,
             posC=np.zeros(0, np.int64), const_pos=np.asarray(cpos, np.int64),
             const_val=np.asarray(cval, float), Fv=z3.copy(), Fi=z3.copy(), Fw=z3.copy(),
-            Gv=z3.copy(), Gi=z3.copy(), VB=np.zeros(nB, complex))
+            Gv=z3.copy(), Gi=z3.copy(), VB=np.zeros(nB, complex), Jxx=np.zeros((nc, NS, NS)),
+            Jxi=np.zeros((nc, NS, 2)), ns=ns)
         self.n = n
         self.nx = nx
         self.mass_diag = np.concatenate([np.ones(nx), np.zeros(2 * nB)])

@@ -360,30 +360,47 @@ class System:
         nx, ny = self.dae_size()
         return sp.diags(np.concatenate([np.ones(nx), np.zeros(ny)])).tocsr()
 
-    def _check_jac_complete(self) -> None:
-        """The 2x2 voltage blocks are the whole Jacobian unless a controller says otherwise."""
-        for k, m in enumerate(self.modules):
-            fn = getattr(m, "jacobian_complete", None)
-            if fn is not None and not fn(self.sa.P[k, : m.NCOL]):
-                raise InputError(f'converter "{self.case.converters.names[k]}": the analytic Jacobian '
-                                 f"of {m.NAME} in this mode couples states beyond v_d, v_q and is not "
-                                 "assembled yet; use the explicit solver")
+    def state_blocks(self, t: float, x: np.ndarray):
+        """Per-converter Jacobian blocks over all of a converter's states.
+
+        Returns (Jxx, Jxi, ns, (Fw, Gv, Gi)): Jxx[k] (NS x NS) is df_k/dx_k at fixed port
+        current, Jxi[k] (NS x 2) is df_k/di_k (converter pu), ns[k] the converter's state
+        count; the (v_d, v_q) part comes from the controllers' 2x2 kernels, further states
+        from their ``jac_extra`` kernels.  Fw, Gv, Gi: the adjoint blocks (2x2, ports).
+        """
+        Fv, Fi, Fw, Gv, Gi = self.blocks(t, x)
+        ns = np.array([len(m.STATES) for m in self.modules], np.int64)
+        nc, NS = len(ns), int(ns.max())
+        Jxx = np.zeros((nc, NS, NS))
+        Jxi = np.zeros((nc, NS, 2))
+        Jxx[:, :2, :2] = Fv
+        Jxi[:, :2, :] = Fi
+        if NS > 2:
+            v, i, _, _ = self.ports(t, x)
+            sa = self.sa
+            xx = np.ascontiguousarray(x, float)
+            for gi in range(len(sa.codes)):
+                idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
+                ctl.dispatch_jac_extra(sa.codes[gi], xx, idx, sa.off, v, i, sa.P, Jxx, Jxi)
+            off = sa.active == 0.0
+            Jxx[off] = 0.0
+            Jxi[off] = 0.0
+        return Jxx, Jxi, ns, (Fw, Gv, Gi)
 
     def jac_dae(self, t: float, x: np.ndarray) -> sp.csr_matrix:
         """Sparse dF/dz of the DAE at (t, x) (V_B consistent with x)."""
         if self.sa.adj:
             raise InputError("the sparse DAE Jacobian is not available for the `network` gradient "
                              "mode (dense by construction); use jac_ode")
-        self._check_jac_complete()
-        Fv, Fi, Fw, Gv, Gi = self.blocks(t, x)
+        Jxx, Jxi, ns, _ = self.state_blocks(t, x)
         self.stats["jac"] += 1
         sa, a = self.sa, self.net.arrays
         nx, ny = self.dae_size()
         rows, cols, vals = [], [], []
 
         def add(r0, c0, M):
-            for p in range(2):
-                for q in range(2):
+            for p in range(M.shape[0]):
+                for q in range(M.shape[1]):
                     rows.append(r0 + p)
                     cols.append(c0 + q)
                     vals.append(M[p, q])
@@ -392,10 +409,13 @@ class System:
             o = sa.off[k]
             s = sa.scale[k]
             yk = a.yc[k]
-            add(o, o, Fv[k] + Fi[k] @ _real_block(s * yk))
+            n_k = ns[k]
+            A = Jxx[k, :n_k, :n_k].copy()
+            A[:, :2] += Jxi[k, :n_k] @ _real_block(s * yk)
+            add(o, o, A)
             jb = a.pcc_b[k]
             if jb >= 0:
-                add(o, nx + 2 * jb, Fi[k] @ _real_block(-s * yk))
+                add(o, nx + 2 * jb, Jxi[k, :n_k] @ _real_block(-s * yk))
                 add(nx + 2 * jb, o, _real_block(-yk))
         Ybb = self.net.Ybb.tocoo()
         for r, c, yv in zip(Ybb.row, Ybb.col, Ybb.data):
@@ -423,14 +443,13 @@ class System:
             self._T = self.sa.scale[:, None] * Yr
         return self._T
 
-    def jac_ode(self, t: float, x: np.ndarray, partial: bool = False) -> np.ndarray:
+    def jac_ode(self, t: float, x: np.ndarray) -> np.ndarray:
         """Dense df/dx with the network eliminated.
 
-        The controllers' (v_d, v_q) blocks; further controller states get zero rows and
-        columns, which is exact unless a controller reports ``jacobian_complete() == False``
-        (then an error, or with ``partial=True`` the voltage blocks alone).
+        J = blockdiag(Jxx) + Jxi T_ports (+ for adjoint controllers Fw T^T (Gv + Gi T)),
+        where T = d i / d v is the Kron-reduced map acting on the port-voltage states.
         """
-        Fv, Fi, Fw, Gv, Gi = self.blocks(t, x)
+        Jxx, Jxi, ns, (Fw, Gv, Gi) = self.state_blocks(t, x)
         self.stats["jac"] += 1
         T = self.kron_T()
         nc = T.shape[0]
@@ -439,19 +458,21 @@ class System:
         Tr[0::2, 1::2] = -T.imag
         Tr[1::2, 0::2] = T.imag
         Tr[1::2, 1::2] = T.real
-
-        def bd(B):
-            return sp.block_diag(list(B), format="csr")
-
-        J = bd(Fv).toarray() + bd(Fi) @ Tr
+        off = self.sa.off
+        port = np.concatenate([[off[k], off[k] + 1] for k in range(nc)])  # port-voltage states
+        J = np.zeros((self.nx, self.nx))
+        Ji = np.zeros((self.nx, 2 * nc))  # df/di (all states x port currents)
+        for k in range(nc):
+            n_k = ns[k]
+            J[off[k]:off[k] + n_k, off[k]:off[k] + n_k] = Jxx[k, :n_k, :n_k]
+            Ji[off[k]:off[k] + n_k, 2 * k:2 * k + 2] = Jxi[k, :n_k]
+        J[:, port] += Ji @ Tr
         if self.sa.adj:
-            J = J + bd(Fw) @ (Tr.T @ (bd(Gv).toarray() + bd(Gi) @ Tr))
-        if not partial:
-            self._check_jac_complete()
-        perm = np.concatenate([[self.sa.off[k], self.sa.off[k] + 1] for k in range(nc)])
-        Jx = np.zeros((self.nx, self.nx))
-        Jx[np.ix_(perm, perm)] = J
-        return Jx
+            def bd(B):
+                return sp.block_diag(list(B), format="csr")
+
+            J[np.ix_(port, port)] += bd(Fw) @ (Tr.T @ (bd(Gv).toarray() + bd(Gi) @ Tr))
+        return J
 
     # signals -----------------------------------------------------------
     SIGNALS = ("v", "angle", "P", "Q", "f", "i", "H")

@@ -33,3 +33,20 @@ def test_dae_kernels_match_reference_and_fd(rand_case, ctrl, prm):
     z0 = sysm.dae_state(0.3, x)
     assert np.max(np.abs(form.residual(0.3, z0)[sysm.nx:])) < 1e-10
     assert np.array_equal(form.mass_diag[: sysm.nx], np.ones(sysm.nx))
+
+
+def test_dae_form_with_extra_controller_states(rand_case):
+    """ph15 in hysteresis mode has a third state: the compiled DAE Jacobian holds its blocks."""
+    case = rand_case(42, n_bus=7, n_conv=3)
+    sysm = System(case, "ph15", {"s_q_mode": "hysteresis", "hyst_h": 1.0, "hyst_tau": 2e-3})
+    form = DaeForm(sysm)
+    rng = np.random.default_rng(5)
+    x = sysm.x0 + 0.03 * rng.normal(size=sysm.nx)
+    x[sysm.sa.off + 2] = rng.uniform(-0.3, 0.3, case.n_conv)
+    z = sysm.dae_state(0.2, x)
+    J = form.jacobian(0.2, z).toarray()
+    eps = 1e-6
+    Jfd = np.column_stack([(form.residual(0.2, z + eps * e) - form.residual(0.2, z - eps * e))
+                           / (2 * eps) for e in np.eye(form.n)])
+    assert np.max(np.abs(J - Jfd)) / max(np.max(np.abs(Jfd)), 1.0) < 1e-6
+    assert np.allclose(sysm.jac_dae(0.2, x).toarray(), J, atol=1e-10)

@@ -55,24 +55,8 @@ def switching(sysm, x, t=0.0):
 
 
 def full_jac(sysm, t, x):
-    """The ODE Jacobian including the relay-state couplings (ph15.jac_s) the assembler omits."""
-    J = sysm.jac_ode(t, x, partial=True)
-    v, i, _, _ = sysm.ports(t, x)
-    nc = len(v)
-    off = sysm.sa.off
-    Fs, Sv, Si = np.zeros((nc, 2)), np.zeros((nc, 2)), np.zeros((nc, 2))
-    Ss = np.zeros(nc)
-    ph15.jac_s(np.ascontiguousarray(x), np.arange(nc, dtype=np.int64), off, v, i, sysm.P, Fs, Sv, Si, Ss)
-    T = sysm.kron_T()
-    for k in range(nc):
-        sk = off[k] + 2
-        J[off[k]:off[k] + 2, sk] += Fs[k]
-        J[sk, sk] += Ss[k]
-        J[sk, off[k]:off[k] + 2] += Sv[k]
-        for j in range(nc):
-            t_kj = np.array([[T[k, j].real, -T[k, j].imag], [T[k, j].imag, T[k, j].real]])
-            J[sk, off[j]:off[j] + 2] += Si[k] @ t_kj
-    return J
+    """The assembler's ODE Jacobian: the relay-state blocks come from ph15.jac_extra."""
+    return sysm.jac_ode(t, x)
 
 
 @pytest.fixture(scope="module")
@@ -190,7 +174,7 @@ def test_jacobian_plus(rand_case):
 
 @pytest.mark.parametrize("regime", ["relay-saturated", "relay-switching"])
 def test_jacobian_hysteresis_with_relay_state(rand_case, regime):
-    """Full Jacobian (v rows by the assembler, s couplings by ph15.jac_s) against FD."""
+    """Full Jacobian (v blocks and the relay-state blocks of ph15.jac_extra) against FD."""
     case = rand_case(21, n_bus=7, n_conv=3)
     h = 1e-4 if regime == "relay-saturated" else 1.0
     sysm = gf.System(case, "ph15", {"s_q_mode": "hysteresis", "hyst_h": h, "hyst_tau": 2e-3})
@@ -208,9 +192,7 @@ def test_jacobian_hysteresis_with_relay_state(rand_case, regime):
     assert rel_err(J, Jfd) < 1e-6
     # the v-rows alone are what the assembler's 2x2 blocks hold
     iv = vstates(sysm)
-    Jv = sysm.jac_ode(0.2, x, partial=True)
-    with pytest.raises(gf.InputError, match="not assembled"):
-        sysm.jac_ode(0.2, x)
+    Jv = sysm.jac_ode(0.2, x)
     assert rel_err(Jv[np.ix_(iv, iv)], Jfd[np.ix_(iv, iv)]) < 1e-6
 
 

@@ -2,7 +2,8 @@
 
 Adding a controller: write its module (contract in :mod:`.base`), then add
 one line to ``_MODULES`` below and one branch to each ``dispatch_*``
-function (the compiled switch on the controller code; numba cannot call a
+function (``dispatch_jac_extra`` only for controllers with states beyond
+v_d, v_q) (the compiled switch on the controller code; numba cannot call a
 function chosen from a runtime table without recompiling per table).
 """
 
@@ -57,6 +58,13 @@ def dispatch_jac(code, x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi):
         dvoc.jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi)
     elif code == 2:
         ph15.jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi)
+
+
+@nb.njit(cache=True, nogil=True)
+def dispatch_jac_extra(code, x, idx, off, v, i, P, Jxx, Jxi):
+    """Blocks of states beyond (v_d, v_q): Jxx[k] (own states), Jxi[k] (port current)."""
+    if code == 2:
+        ph15.jac_extra(x, idx, off, v, i, P, Jxx, Jxi)
 
 
 @nb.njit(cache=True, nogil=True)

@@ -396,6 +396,26 @@ def jac_s(x, idx, off, v, i, P, Fs, Sv, Si, Ss):
 
 
 @nb.njit(cache=True, nogil=True)
+def jac_extra(x, idx, off, v, i, P, Jxx, Jxi):
+    """Full-state blocks for the relay state s (index 2): Jxx[k] over (v_d, v_q, s), Jxi[k]."""
+    nc = Jxx.shape[0]
+    Fs = np.zeros((nc, 2))
+    Sv = np.zeros((nc, 2))
+    Si = np.zeros((nc, 2))
+    Ss = np.zeros(nc)
+    jac_s(x, idx, off, v, i, P, Fs, Sv, Si, Ss)
+    for n in range(len(idx)):
+        kk = idx[n]
+        Jxx[kk, 0, 2] = Fs[kk, 0]
+        Jxx[kk, 1, 2] = Fs[kk, 1]
+        Jxx[kk, 2, 0] = Sv[kk, 0]
+        Jxx[kk, 2, 1] = Sv[kk, 1]
+        Jxx[kk, 2, 2] = Ss[kk]
+        Jxi[kk, 2, 0] = Si[kk, 0]
+        Jxi[kk, 2, 1] = Si[kk, 1]
+
+
+@nb.njit(cache=True, nogil=True)
 def energy(idx, v, i, P, out):
     """H_C = Phi^2 / (2 eps^2), Phi = 1/2 C_f (|v|^2 - v_ref^2)."""
     for n in range(len(idx)):
@@ -419,7 +439,3 @@ def switching_argument(row: np.ndarray, v: complex, i: complex) -> dict:
     return {"Ptil": Pt, "Qtil": Qt, "Phi": Phi, "z": z,
             "S_Q_boundary": -float(np.clip(z / row[C_DELTA], -1, 1)), "S_Q_ideal": -float(np.sign(z))}
 
-
-def jacobian_complete(row: np.ndarray) -> bool:
-    """The assembler's 2x2 blocks are the full Jacobian except in hysteresis mode (see jac_s)."""
-    return MODES[int(row[C_MODE])] != "hysteresis"
