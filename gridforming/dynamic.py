@@ -1,0 +1,521 @@
+"""Dynamic (dq) network form of a system: M z' = F(t, z), MODEL.md section 2, item 2.
+
+z = [x, i_E, V_N]: the controller states x (as in :class:`~gridforming.system.System`), the
+currents of the series elements (Re, Im per element) and the node voltages (Re, Im per node),
+all in system pu in the frame rotating at w0 (MODEL.md 1).
+
+Series elements, in this order (the layout is fixed per case, so a form rebuilt after an event
+continues from the old z):
+
+* every branch of the case (pi model, complex tap tau = tap e^{j shift} on the from side, as in
+  :mod:`.network.ybus`); a branch out of service carries a frozen zero current (row 0 = -i);
+* one coupling per converter, from its internal voltage v_k = (x[off], x[off+1]) to its PCC,
+  z_c in system pu (z_c,rating * S_base / S_rated), tau = 1; a tripped converter's coupling is
+  out of service like a branch (i = 0);
+* one Thevenin impedance per source with z != 0, from the fixed internal voltage v_s(t) to its bus.
+
+Element e (MODEL.md 2, item 2, with the tap; row scaled by w0 / x so its mass entry is 1):
+
+    di/dt = (w0 / x) (v_from / tau - v_to - (r + j x) i)          (x > 0, mass 1)
+    0     = v_from / tau - v_to - r i                             (x = 0, mass 0)
+
+It injects -i / conj(tau) into its from node and +i into its to node.
+
+Nodes = the buses that are not ideal-source buses (an ideal source, z = 0, fixes its bus voltage
+v_s(t)).  Node j has the shunt admittance y_j = (fixed shunts) + NetworkState.bus_shunt (loads as
+impedances, faults) + (j b/2 of each in-service branch end, / |tau|^2 on the from side), exactly
+the diagonal of :func:`.network.ybus.build_augmented`.  Its capacitance C_j (pu susceptance at w0)
+is the *positive* susceptance of the line charging (b/2 per in-service end, b > 0, with the same
+1/|tau|^2) plus that of the capacitive fixed shunts (Im y > 0); loads, faults and inductive
+shunts are static.  With C_j the dynamic part of y_j:
+
+    dV/dt = (w0 / C_j) (sum of element currents into j - y_j V)  (C_j > 0, mass 1)
+    0     = sum of element currents into j - y_j V               (C_j = 0, mass 0)
+
+i.e. (C_j / w0) dV/dt = I_j - (y_j - j C_j) V - j C_j V.  With all derivatives zero these are
+the algebraic network's equations I = Y V, so both forms share their equilibria.
+
+The controllers see v_k and i_k = i_coupling,k * S_base / S_rated (converter pu); their rows are
+``controllers.dispatch_rhs``.  The Jacobian has a fixed CSC pattern per topology: all network
+entries are constant (precomputed values), the controller blocks dF/dv (Fv) and
+dF/di_coupling = Fi * S_base / S_rated are filled by :func:`dyn_jac_kernel` from
+``controllers.dispatch_jac``.  As in :mod:`.dae`, only the controllers' 2x2 voltage blocks are
+assembled (controllers with further states, e.g. ph15's s_Q, get no extra Jacobian entries), and
+the ``network`` gradient mode (network adjoint) is rejected.
+
+Index: a node with C_j = 0 and y_j = 0 joined only by inductive elements (e.g. a transformer
+star point, cigre-mv-der's 110 kV bus) would make the DAE index 2; such nodes get the dynamic-only
+capacitance ``c_reg`` (default 1e-3 pu: (c_reg / w0) dV/dt = I_j - y_j V, y_j unchanged, so the
+equilibria are untouched).  With ``c_reg = 0`` a singular algebraic block raises InputError.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numba as nb
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from . import controllers as ctl
+from .errors import InputError
+from .network.algebraic import source_voltages
+from .solvers.base import Problem
+from .solvers.rosenbrock import register_entry, rodas4_core
+
+# endpoint kinds of a series element
+NODE, SOURCE, CONV = 0, 1, 2
+
+DynArrays = namedtuple("DynArrays", [
+    "nx", "ne", "nn", "fk", "fi", "tk", "ti", "af", "at", "ai", "cf", "ct", "ysc", "cel", "scale",
+    "posA", "posI", "const_pos", "const_val", "v0", "mag", "phase", "dw", "t_ref",
+    "v", "iconv", "w", "vs", "ie", "V", "Fv", "Fi", "Fw", "Gv", "Gi",
+])
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _unpack(t, z, sa, d):
+    """Converter voltages, source voltages, element currents, node voltages and converter-pu
+    port currents from z (into the work arrays of ``d``)."""
+    nx = d.nx
+    for k in range(sa.nc):
+        o = sa.off[k]
+        d.v[k] = z[o] + 1j * z[o + 1]
+    source_voltages(t, d.v0, d.mag, d.phase, d.dw, d.t_ref, d.vs)
+    for e in range(d.ne):
+        d.ie[e] = z[nx + 2 * e] + 1j * z[nx + 2 * e + 1]
+    b = nx + 2 * d.ne
+    for j in range(d.nn):
+        d.V[j] = z[b + 2 * j] + 1j * z[b + 2 * j + 1]
+    for k in range(sa.nc):
+        d.iconv[k] = d.scale[k] * d.ie[d.cel[k]]
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _endpoint(kind, idx, d):
+    if kind == NODE:
+        return d.V[idx]
+    if kind == SOURCE:
+        return d.vs[idx]
+    return d.v[idx]
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def dyn_kernel(t, z, dz, args):
+    """F(t, z) of M z' = F: controller rows, element rows, node rows (MODEL.md 2, item 2)."""
+    sa, d = args
+    _unpack(t, z, sa, d)
+    nx = d.nx
+    xs = z[:nx]
+    dxs = dz[:nx]
+    for gi in range(len(sa.codes)):
+        idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
+        ctl.dispatch_rhs(sa.codes[gi], xs, dxs, idx, sa.off, d.v, d.iconv, d.w, sa.P)
+    for k in range(sa.nc):
+        if sa.active[k] == 0.0:
+            o = sa.off[k]
+            dz[o] = 0.0
+            dz[o + 1] = 0.0
+    b = nx + 2 * d.ne
+    for j in range(d.nn):
+        g = -d.ysc[j] * d.V[j]
+        dz[b + 2 * j] = g.real
+        dz[b + 2 * j + 1] = g.imag
+    for e in range(d.ne):
+        ie = d.ie[e]
+        g = d.ai[e] * ie
+        if d.af[e] != 0:
+            g += d.af[e] * _endpoint(d.fk[e], d.fi[e], d)
+        if d.at[e] != 0:
+            g += d.at[e] * _endpoint(d.tk[e], d.ti[e], d)
+        dz[nx + 2 * e] = g.real
+        dz[nx + 2 * e + 1] = g.imag
+        if d.fk[e] == NODE:
+            c = d.cf[e] * ie
+            dz[b + 2 * d.fi[e]] += c.real
+            dz[b + 2 * d.fi[e] + 1] += c.imag
+        if d.tk[e] == NODE:
+            c = d.ct[e] * ie
+            dz[b + 2 * d.ti[e]] += c.real
+            dz[b + 2 * d.ti[e] + 1] += c.imag
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def dyn_jac_kernel(t, z, vals, args):
+    """Values of dF/dz in the fixed CSC pattern of :class:`DynamicForm`."""
+    sa, d = args
+    _unpack(t, z, sa, d)
+    xs = z[:d.nx]
+    for gi in range(len(sa.codes)):
+        idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
+        ctl.dispatch_jac(sa.codes[gi], xs, idx, sa.off, d.v, d.iconv, d.w, sa.P,
+                         d.Fv, d.Fi, d.Fw, d.Gv, d.Gi)
+    for p in range(len(d.const_pos)):
+        vals[d.const_pos[p]] = d.const_val[p]
+    for k in range(sa.nc):
+        on = sa.active[k] != 0.0
+        s = d.scale[k]
+        Fv = d.Fv[k]
+        Fi = d.Fi[k]
+        vals[d.posA[k, 0]] = Fv[0, 0] if on else 0.0
+        vals[d.posA[k, 1]] = Fv[0, 1] if on else 0.0
+        vals[d.posA[k, 2]] = Fv[1, 0] if on else 0.0
+        vals[d.posA[k, 3]] = Fv[1, 1] if on else 0.0
+        vals[d.posI[k, 0]] = s * Fi[0, 0] if on else 0.0
+        vals[d.posI[k, 1]] = s * Fi[0, 1] if on else 0.0
+        vals[d.posI[k, 2]] = s * Fi[1, 0] if on else 0.0
+        vals[d.posI[k, 3]] = s * Fi[1, 1] if on else 0.0
+
+
+@nb.njit(cache=True, nogil=True)
+def dyn_signals(ts, Z, args, dz, out):
+    """Per saved time: |v|, angle, P, Q, f-deviation (rad/s), |i|, H (out[:, q, k])."""
+    sa, d = args
+    H = np.zeros(sa.nc)
+    for n in range(len(ts)):
+        dyn_kernel(ts[n], Z[n], dz, args)
+        for gi in range(len(sa.codes)):
+            idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
+            ctl.dispatch_energy(sa.codes[gi], idx, d.v, d.iconv, sa.P, H)
+        for k in range(sa.nc):
+            vk = d.v[k]
+            ik = d.iconv[k]
+            o = sa.off[k]
+            r2 = vk.real ** 2 + vk.imag ** 2
+            s = vk * np.conj(ik)
+            out[n, 0, k] = np.sqrt(r2)
+            out[n, 1, k] = np.arctan2(vk.imag, vk.real)
+            out[n, 2, k] = s.real
+            out[n, 3, k] = s.imag
+            out[n, 4, k] = (vk.real * dz[o + 1] - vk.imag * dz[o]) / r2 if r2 > 0 else 0.0
+            out[n, 5, k] = abs(ik)
+            out[n, 6, k] = H[k]
+
+
+def _cblock(c: complex) -> np.ndarray:
+    """Real 2x2 form of multiplication by the complex number c."""
+    return np.array([[c.real, -c.imag], [c.imag, c.real]])
+
+
+class DynamicForm:
+    """Dynamic-network DAE of a system for its current :class:`NetworkState` (one topology).
+
+    ``net_state`` defaults to ``system.net_state``.  Attributes: ``n``, ``nx``, ``n_elements``,
+    ``n_nodes``, ``regularized`` (nodes given ``c_reg``), ``mass_diag`` (0/1),
+    ``pattern`` (CSC indptr, indices, n), ``args`` (compiled
+    arguments), ``state_names`` (network states), ``names`` (all of z), ``node_bus`` (bus of
+    each node), ``capacitance`` (C_j), ``shunt`` (y_j), ``element_names``.
+    """
+
+    SIGNALS = ("v", "angle", "P", "Q", "f", "i", "H")
+    SIGNAL_UNITS = ("pu", "rad", "pu", "pu", "Hz", "pu", "pu")
+
+    def __init__(self, system, net_state=None, c_reg: float = 1e-3):
+        if system.sa.adj:
+            raise InputError("the dynamic network form is not available for the `network` gradient "
+                             "mode (it needs the algebraic network's adjoint)")
+        case = system.case
+        st = net_state if net_state is not None else system.net_state
+        self.system = system
+        self.net_state = st
+        sa = system.sa._replace(active=np.asarray(st.conv_on, float).copy(),
+                                n_off=np.int64(np.sum(np.asarray(st.conv_on) == 0.0)))
+        self.sa = sa
+        w0 = case.w0
+        nb_ = len(case.buses)
+        nc = case.n_conv
+        nx = system.nx
+        br, src, cv = case.branches, case.sources, case.converters
+        # nodes: buses without an ideal source
+        ideal_src = -np.ones(nb_, np.int64)
+        for s in range(len(src)):
+            if src.z[s] == 0 and ideal_src[src.bus[s]] < 0:
+                ideal_src[src.bus[s]] = s
+        node_bus = np.flatnonzero(ideal_src < 0)
+        node_of = -np.ones(nb_, np.int64)
+        node_of[node_bus] = np.arange(len(node_bus))
+        nn = len(node_bus)
+
+        def bus_end(b):
+            return (NODE, int(node_of[b])) if node_of[b] >= 0 else (SOURCE, int(ideal_src[b]))
+
+        # elements
+        el = []  # (name, from kind, from idx, to kind, to idx, tau, r, x, on)
+        on_br = np.asarray(st.branch_on, bool)
+        for m in range(len(br)):
+            tau = br.tap[m] * np.exp(1j * br.shift[m])
+            el.append((f"branch {br.names[m]}", *bus_end(br.f[m]), *bus_end(br.t[m]), tau,
+                       br.r[m], br.x[m], bool(on_br[m])))
+        zc = cv.z * case.s_base_mva / cv.s_mva
+        cel = np.zeros(nc, np.int64)
+        for k in range(nc):
+            cel[k] = len(el)
+            el.append((f"conv {cv.names[k]}", CONV, k, *bus_end(cv.bus[k]), 1.0 + 0j,
+                       zc[k].real, zc[k].imag, bool(st.conv_on[k] != 0.0)))
+        for s in range(len(src)):
+            if src.z[s] != 0:
+                el.append((f"source {src.names[s]}", SOURCE, s, *bus_end(src.bus[s]), 1.0 + 0j,
+                           src.z[s].real, src.z[s].imag, True))
+        ne = len(el)
+        # node shunts and capacitances
+        y = np.zeros(nb_, complex)
+        C = np.zeros(nb_)
+        if len(case.shunts):
+            np.add.at(y, case.shunts.bus, case.shunts.y)
+            np.add.at(C, case.shunts.bus, np.maximum(case.shunts.y.imag, 0.0))
+        y += np.asarray(st.bus_shunt, complex)
+        for m in range(len(br)):
+            if on_br[m]:
+                a2 = abs(br.tap[m]) ** 2
+                y[br.f[m]] += 0.5j * br.b[m] / a2
+                y[br.t[m]] += 0.5j * br.b[m]
+                C[br.f[m]] += max(br.b[m], 0.0) * 0.5 / a2
+                C[br.t[m]] += max(br.b[m], 0.0) * 0.5
+        yn, Cn = y[node_bus], C[node_bus].copy()
+        # regularization: a node with neither capacitance nor shunt joined only by inductive elements
+        # would make the DAE index 2; it gets the dynamic-only capacitance c_reg (not part of y_j,
+        # so the equilibria stay exactly the algebraic network's)
+        self.regularized = np.flatnonzero((Cn == 0) & (yn == 0))
+        if c_reg > 0:
+            Cn[self.regularized] = c_reg
+        sn = np.where(Cn > 0, w0 / np.where(Cn > 0, Cn, 1.0), 1.0)  # node row scale
+        # element coefficients: row = af v_from + at v_to + ai i
+        fk = np.array([e[1] for e in el], np.int64)
+        fi = np.array([e[2] for e in el], np.int64)
+        tk = np.array([e[3] for e in el], np.int64)
+        ti = np.array([e[4] for e in el], np.int64)
+        tau = np.array([e[5] for e in el], complex)
+        r = np.array([e[6] for e in el], float)
+        x = np.array([e[7] for e in el], float)
+        eon = np.array([e[8] for e in el], bool)
+        if np.any(eon & (x < 0)):
+            bad = [el[e][0] for e in np.flatnonzero(eon & (x < 0))]
+            raise InputError(f"dynamic network: series element(s) {', '.join(bad[:5])} have a "
+                             "negative reactance (a series capacitor has no inductor-current state)")
+        if np.any(eon & (x == 0) & (r == 0)):
+            bad = [el[e][0] for e in np.flatnonzero(eon & (x == 0) & (r == 0))]
+            raise InputError(f"dynamic network: series element(s) {', '.join(bad[:5])} have zero "
+                             "impedance")
+        dyn_el = eon & (x > 0)
+        se = np.where(dyn_el, w0 / np.where(x > 0, x, 1.0), 1.0)
+        af = np.where(eon, se / tau, 0.0)
+        at = np.where(eon, -se, 0.0).astype(complex)
+        ai = np.where(eon, -se * (r + 1j * x), -1.0)
+        # node injections: -i / conj(tau) at the from node, +i at the to node (row scale of the node)
+        cf = np.zeros(ne, complex)
+        ct = np.zeros(ne, complex)
+        for e in range(ne):
+            if eon[e] and fk[e] == NODE:
+                cf[e] = -sn[fi[e]] / np.conj(tau[e])
+            if eon[e] and tk[e] == NODE:
+                ct[e] = sn[ti[e]]
+        ysc = sn * yn
+        # pattern: rows/cols with constant values, and the controller (variable) entries
+        n = nx + 2 * ne + 2 * nn
+        eb = nx
+        nb0 = nx + 2 * ne
+        rr, cc, vv = [], [], []
+
+        def add(r0, c0, c):
+            blk = _cblock(complex(c))
+            for p in range(2):
+                for q in range(2):
+                    rr.append(r0 + p)
+                    cc.append(c0 + q)
+                    vv.append(blk[p, q])
+
+        def col_of(kind, idx):
+            if kind == NODE:
+                return nb0 + 2 * idx
+            if kind == CONV:
+                return int(sa.off[idx])
+            return -1
+
+        for e in range(ne):
+            add(eb + 2 * e, eb + 2 * e, ai[e])
+            for kind, idx, c in ((fk[e], fi[e], af[e]), (tk[e], ti[e], at[e])):
+                cj = col_of(kind, idx)
+                if cj >= 0:
+                    add(eb + 2 * e, cj, c)
+            if fk[e] == NODE:
+                add(nb0 + 2 * fi[e], eb + 2 * e, cf[e])
+            if tk[e] == NODE:
+                add(nb0 + 2 * ti[e], eb + 2 * e, ct[e])
+        for j in range(nn):
+            add(nb0 + 2 * j, nb0 + 2 * j, -ysc[j])
+        Cm = sp.coo_matrix((np.asarray(vv, float), (np.asarray(rr, np.int64), np.asarray(cc, np.int64))),
+                           shape=(n, n)).tocsc()
+        Cm.sum_duplicates()
+        Cm.sort_indices()
+        vr, vc = [], []
+        for k in range(nc):
+            o = int(sa.off[k])
+            for p in range(2):
+                for q in range(2):
+                    vr.append(o + p)
+                    vc.append(o + q)
+            for p in range(2):
+                for q in range(2):
+                    vr.append(o + p)
+                    vc.append(eb + 2 * int(cel[k]) + q)
+        Cc = Cm.tocoo()
+        allr = np.concatenate([Cc.row.astype(np.int64), np.asarray(vr, np.int64)])
+        allc = np.concatenate([Cc.col.astype(np.int64), np.asarray(vc, np.int64)])
+        keys = allc * n + allr
+        ukeys = np.unique(keys)
+        if len(ukeys) != len(keys):
+            raise RuntimeError("controller entries overlap network entries in the dynamic pattern")
+        sr = (ukeys % n).astype(np.int64)
+        sc = (ukeys // n).astype(np.int64)
+        indptr = np.zeros(n + 1, np.int64)
+        np.add.at(indptr, sc + 1, 1)
+        indptr = np.cumsum(indptr)
+        self.pattern = (indptr, sr, n)
+        pos = np.searchsorted(ukeys, keys)
+        nconst = len(Cc.data)
+        const_pos = pos[:nconst].astype(np.int64)
+        vpos = pos[nconst:].reshape(nc, 2, 4) if nc else np.zeros((0, 2, 4), np.int64)
+        posA = np.ascontiguousarray(vpos[:, 0, :], np.int64)
+        posI = np.ascontiguousarray(vpos[:, 1, :], np.int64)
+        z3 = np.zeros((nc, 2, 2))
+        c = lambda m: np.zeros(m, complex)  # noqa: E731
+        self.arrays = DynArrays(
+            nx=np.int64(nx), ne=np.int64(ne), nn=np.int64(nn), fk=fk, fi=fi, tk=tk, ti=ti,
+            af=af.astype(complex), at=at, ai=ai.astype(complex), cf=cf, ct=ct,
+            ysc=ysc.astype(complex), cel=cel, scale=case.conv_scale().astype(float),
+            posA=posA, posI=posI, const_pos=const_pos, const_val=Cc.data.astype(float),
+            v0=np.asarray(src.v, complex).copy(), mag=np.asarray(st.src_mag, float).copy(),
+            phase=np.asarray(st.src_phase, float).copy(), dw=np.asarray(st.src_dw, float).copy(),
+            t_ref=np.asarray(st.src_t_ref, float).copy(),
+            v=c(nc), iconv=c(nc), w=c(nc), vs=c(len(src)), ie=c(ne), V=c(nn),
+            Fv=z3.copy(), Fi=z3.copy(), Fw=z3.copy(), Gv=z3.copy(), Gi=z3.copy())
+        self.args = (sa, self.arrays)
+        self.n, self.nx, self.n_elements, self.n_nodes = n, nx, ne, nn
+        self.mass_diag = np.concatenate([np.ones(nx), np.repeat(dyn_el.astype(float), 2),
+                                         np.repeat((Cn > 0).astype(float), 2)])
+        self.node_bus = node_bus
+        self.capacitance = Cn
+        self.shunt = yn
+        self.element_names = [e[0] for e in el]
+        self.conv_element = cel
+        self.state_names = ([f"{nm}.i_{a}" for nm in self.element_names for a in "dq"]
+                            + [f"bus {case.buses.names[b]}.v_{a}" for b in node_bus for a in "dq"])
+        self.names = list(system.state_names) + self.state_names
+        self.f0_hz = case.f0_hz
+        self._check_index1(case)
+
+    def _check_index1(self, case) -> None:
+        """The algebraic block (mass-0 rows and states) must be nonsingular: a node with neither
+        capacitance nor shunt (y_j = 0) joined only by inductive elements makes the DAE index 2."""
+        a = np.flatnonzero(self.mass_diag == 0.0)
+        if len(a) == 0:
+            return
+        z = np.zeros(self.n)
+        z[:self.nx] = self.system.x0  # nonzero converter voltages for the controller kernels
+        A = self.jacobian(0.0, z)[a][:, a].tocsc()
+        try:
+            spla.splu(A)
+        except RuntimeError:
+            nb0 = self.nx + 2 * self.n_elements
+            bad = [case.buses.names[self.node_bus[j]] for j in range(self.n_nodes)
+                   if self.mass_diag[nb0 + 2 * j] == 0.0 and self.shunt[j] == 0]
+            raise InputError("dynamic network: the algebraic part is singular (the DAE is not index 1); "
+                             f"bus(es) {', '.join(bad[:5]) or '?'} have neither capacitance nor shunt "
+                             "admittance (give them line charging or a shunt)") from None
+
+    # ------------------------------------------------------------------
+    def problem(self) -> Problem:
+        """The solver-facing description: kernels, fixed pattern, 0/1 mass diagonal."""
+        return Problem(rhs=self.residual, n=self.n, kernel=(dyn_kernel, self.args),
+                       jac_kernel=(dyn_jac_kernel, self.args), jac_pattern=self.pattern,
+                       mass_diag=self.mass_diag, autonomous=False)
+
+    def residual(self, t: float, z: np.ndarray) -> np.ndarray:
+        dz = np.zeros(self.n)
+        dyn_kernel(float(t), np.ascontiguousarray(z, float), dz, self.args)
+        return dz
+
+    def jacobian(self, t: float, z: np.ndarray) -> sp.csc_matrix:
+        vals = np.zeros(len(self.pattern[1]))
+        dyn_jac_kernel(float(t), np.ascontiguousarray(z, float), vals, self.args)
+        indptr, indices, n = self.pattern
+        return sp.csc_matrix((vals, indices, indptr), shape=(n, n))
+
+    def initial_state(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """z = [x, i_E, V_N] with the network at steady state for the controller states x.
+
+        Solves the dynamic form's own network rows with all derivatives zero (a sparse LU of
+        their constant Jacobian block): F_net(t, [x, y]) = 0 is linear in y.  At steady state
+        these are the algebraic network's equations, so y agrees with ``system.net.solve``.
+        """
+        nx = self.nx
+        z = np.zeros(self.n)
+        z[:nx] = np.asarray(x, float)
+        if self.n == nx:
+            return z
+        F0 = self.residual(t, z)[nx:]
+        A = self.jacobian(t, z)[nx:, nx:].tocsc()
+        try:
+            y = spla.splu(A).solve(-F0)
+        except RuntimeError as exc:
+            raise InputError(f"dynamic network: the steady-state network equations are singular "
+                             f"({exc}); a part of the network is floating") from None
+        z[nx:] = y
+        return z
+
+    def consistent(self, t: float, z: np.ndarray) -> np.ndarray:
+        """z with its algebraic (mass 0) components re-solved, the differential ones kept.
+
+        For a restart after an event (new topology: a fault at an uncharged node, a trip).  The
+        algebraic rows are affine in the network states, so one sparse solve is exact.
+        """
+        z = np.array(z, float)
+        a = np.flatnonzero(self.mass_diag == 0.0)
+        if len(a) == 0:
+            return z
+        F = self.residual(t, z)[a]
+        A = self.jacobian(t, z)[a][:, a].tocsc()
+        z[a] -= spla.splu(A).solve(F)
+        return z
+
+    def node_voltages(self, z: np.ndarray) -> np.ndarray:
+        """Complex voltages of all buses (nodes from z, ideal-source buses from v_s at t = 0)."""
+        case = self.system.case
+        V = np.zeros(len(case.buses), complex)
+        b = self.nx + 2 * self.n_elements
+        V[self.node_bus] = z[b::2][: self.n_nodes] + 1j * z[b + 1::2][: self.n_nodes]
+        src = case.sources
+        a = self.arrays
+        for s in range(len(src)):
+            if src.z[s] == 0:
+                V[src.bus[s]] = a.v0[s] * a.mag[s] * np.exp(1j * a.phase[s] - 1j * a.dw[s] * a.t_ref[s])
+        return V
+
+    def element_currents(self, Z: np.ndarray) -> np.ndarray:
+        """Complex element currents (system pu), shape (..., n_elements)."""
+        Z = np.asarray(Z, float)
+        e = Z[..., self.nx:self.nx + 2 * self.n_elements]
+        return e[..., 0::2] + 1j * e[..., 1::2]
+
+    def signals(self, ts: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        """Signals (nt, 7, nc) as :meth:`System.signals`, i from the coupling-current states."""
+        nc = int(self.sa.nc)
+        out = np.zeros((len(ts), len(self.SIGNALS), nc))
+        dz = np.zeros(self.n)
+        if len(ts):
+            dyn_signals(np.ascontiguousarray(ts, float), np.ascontiguousarray(np.atleast_2d(Z), float),
+                        self.args, dz, out)
+        out[:, 4, :] = self.f0_hz + out[:, 4, :] / (2 * np.pi)
+        return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _rodas4_dyn(args, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps, autonomous,
+                jac_reuse, mass, st, tab, counters):
+    """Rodas4 bound to the dynamic-network kernels (cached; see solvers.rosenbrock.register_entry)."""
+    return rodas4_core(dyn_kernel, args, dyn_jac_kernel, jargs, t0, t1, x0, t_out, X_out, rtol, atol,
+                       h0, hmax, max_steps, autonomous, jac_reuse, mass, st, tab, counters)
+
+
+register_entry(dyn_kernel, dyn_jac_kernel, _rodas4_dyn)
