@@ -4,7 +4,7 @@ numba invalidates a cached function only when its own source file changes,
 not when a function it calls (inlined or not) changes in another file: after
 an edit of a controller or of the registry, the cached system kernels would
 silently keep the old code.  At import, a hash of every source file of the
-package is compared with the one stored next to the cache; on a mismatch
+package that uses numba is compared with the one stored next to the cache; on a mismatch
 the package's cache files are deleted (numba recompiles on first use).
 """
 
@@ -18,10 +18,14 @@ PKG = Path(__file__).resolve().parent
 
 
 def _source_hash() -> str:
+    """Hash of the sources that hold compiled code (files that use numba)."""
     h = hashlib.sha256()
     for path in sorted(PKG.rglob("*.py")):
+        data = path.read_bytes()
+        if b"numba" not in data:
+            continue
         h.update(str(path.relative_to(PKG)).encode())
-        h.update(path.read_bytes())
+        h.update(data)
     return h.hexdigest()
 
 

@@ -76,7 +76,7 @@ def cmd_run(args) -> int:
     run = simulate(case, args.controller, glob, converter_params=per, t_end=args.t_end,
                    events=events, solver=args.solver, rtol=args.rtol, atol=args.atol,
                    dt_out=args.dt_out, out=args.out, run_id=args.run_id,
-                   progress=not args.quiet)
+                   progress=not args.quiet, network=args.network)
     print(run.summary())
     print(f"saved run {run.run_id} to {args.out}")
     if args.plot_dir:
@@ -201,6 +201,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (default %(default)s)")
     r.add_argument("--atol", type=float, default=1e-8, help="absolute tolerance (default %(default)s)")
     r.add_argument("--dt-out", type=float, default=None, help="output sampling in s (default 1 ms)")
+    r.add_argument("--network", choices=("algebraic", "dynamic"), default="algebraic",
+                   help="network model (dynamic: RL lines and bus capacitances; needs --solver rodas4)")
     r.add_argument("--plot-dir", default=None, help="also write PNG figures here")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)

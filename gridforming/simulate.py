@@ -61,6 +61,7 @@ def simulate(
     progress: bool | None = None,
     run_id: str | None = None,
     out=None,
+    network: str = "algebraic",
 ) -> Run:
     """Simulate ``case`` with ``controller`` on every converter.
 
@@ -79,6 +80,9 @@ def simulate(
         so that at most 2e7 state values are kept.
     progress : tqdm bar (None: shown when the run lasts more than 2 s).
     out : HDF5 path; the run (complete or failed) is appended to it.
+    network : "algebraic" (quasi-static phasors, MODEL.md 2 item 1) or "dynamic"
+        (RL branch currents and bus voltages as states, MODEL.md 2 item 2; needs
+        ``solver="rodas4"``; the run's states then include the network states).
     """
     from .network.powerflow import dispatch as _dispatch
 
@@ -109,9 +113,21 @@ def simulate(
     x = system.x0.copy() if x0 is None else np.asarray(x0, float).copy()
     if x.shape != (system.nx,):
         raise InputError(f"x0 must have {system.nx} entries, got shape {x.shape}")
-    grid = _output_grid(float(t_end), dt_out, system.nx, ev_times)
+    if network not in ("algebraic", "dynamic"):
+        raise InputError(f'network must be "algebraic" or "dynamic", got {network!r}')
+    dyn = None
+    if network == "dynamic":
+        if slv.name != "rodas4":
+            raise InputError(f'network="dynamic" is stiff (line time constants of ms): use '
+                             f'solver="rodas4", got "{slv.name}"')
+        from .dynamic import DynamicForm
+
+        dyn = DynamicForm(system)
+        x = dyn.initial_state(x)  # the run's state: controllers + network
+    n_store = len(x)
+    grid = _output_grid(float(t_end), dt_out, n_store, ev_times)
     T = np.zeros(len(grid))
-    X = np.zeros((len(grid), system.nx))
+    X = np.zeros((len(grid), n_store))
     S = np.zeros((len(grid), len(system.SIGNALS), case.n_conv))
     counters = {"steps": 0, "accepted": 0, "rejected": 0, "rhs": 0, "jac": 0, "lu": 0,
                 "network_factorizations": 1, "segments": 0}
@@ -137,30 +153,39 @@ def simulate(
         except Exception:  # pragma: no cover - tqdm missing
             bar = None
 
+    def signals(ts, Xs):
+        return dyn.signals(ts, Xs) if dyn is not None else system.signals(ts, Xs)
+
     def apply_events_at(tn):
-        nonlocal pending
+        nonlocal pending, dyn, x
         now = [e for e in pending if e.t <= tn + 1e-15]
         pending = [e for e in pending if e.t > tn + 1e-15]
         if not now:
             return
-        ctx = EventContext(system, x, tn)
+        ctx = EventContext(system, x[: system.nx], tn)
         for e in now:
             e.apply(ctx)
             applied.append(e.to_dict())
         system.set_params(ctx.P)
+        changed = ctx.refactor or not _same_sources(ctx.net_state, system.net_state)
         if ctx.refactor:
             system.set_network(ctx.net_state)
             counters["network_factorizations"] += 1
-        elif not _same_sources(ctx.net_state, system.net_state):
+        elif changed:
             system.update_sources(ctx.net_state)
+        if dyn is not None and changed:
+            from .dynamic import DynamicForm
 
-    S[0] = system.signals(T[:1], X[:1])[0]
+            dyn = DynamicForm(system)  # same state layout; algebraic rows re-solved
+            x = dyn.consistent(tn, x)
+
+    S[0] = signals(T[:1], X[:1])[0]
     filled = 1
     h = 0.0
     try:
         apply_events_at(0.0)
         if ev_times and ev_times[0] == 0.0:
-            S[0] = system.signals(T[:1], X[:1])[0]  # post-event signals at t = 0
+            S[0] = signals(T[:1], X[:1])[0]  # post-event signals at t = 0
         bounds = [tb for tb in ev_times if tb > 0.0] + [float(t_end)]
         # chunks only feed the progress bar (each restart costs a step-size ramp)
         chunk = float(t_end) / 20.0 if bar is not None else np.inf
@@ -171,7 +196,9 @@ def simulate(
                     t1 = tb
                 sel = (grid > t + 1e-15) & (grid <= t1 + 1e-15)
                 t_out = grid[sel]
-                if slv.name == "rodas4":  # the DAE form: states + node voltages, sparse Jacobian
+                if dyn is not None:  # dynamic network: the whole state is integrated
+                    seg = slv.integrate(dyn.problem(), t, t1, x, t_out, h0=h)
+                elif slv.name == "rodas4":  # the DAE form: states + node voltages, sparse Jacobian
                     form = _dae_form(system)
                     seg = slv.integrate(form.problem(), t, t1, system.dae_state(t, x), t_out, h0=h)
                     seg.x_out = seg.x_out[:, : system.nx]
@@ -189,7 +216,7 @@ def simulate(
                 if nf:
                     T[filled:filled + nf] = t_out[:nf]
                     X[filled:filled + nf] = seg.x_out
-                    S[filled:filled + nf] = system.signals(t_out[:nf], seg.x_out)
+                    S[filled:filled + nf] = signals(t_out[:nf], seg.x_out)
                     filled += nf
                 if seg.status != 0:
                     status = "failed"
@@ -204,7 +231,7 @@ def simulate(
             apply_events_at(tb)
             if filled and abs(T[filled - 1] - tb) < 1e-12 and pending is not None:
                 # the sample at an event instant shows the post-event signals
-                S[filled - 1] = system.signals(T[filled - 1:filled], X[filled - 1:filled])[0]
+                S[filled - 1] = signals(T[filled - 1:filled], X[filled - 1:filled])[0]
     except _Stop:
         pass
     except (InputError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError) as exc:
@@ -222,7 +249,8 @@ def simulate(
         params=system.P.copy(),
         param_names={m.NAME: [p.name for p in m.PARAMS] for m in set(system.modules)},
         t=T[:filled], x=X[:filled],
-        state_names=list(system.state_names), state_units=list(system.state_units),
+        state_names=list(dyn.names) if dyn is not None else list(system.state_names),
+        state_units=(list(system.state_units) + ["pu"] * (n_store - system.nx)),
         signals=S[:filled],
         events=applied + [e.to_dict() for e in pending],
         solver=slv.describe(),
@@ -230,7 +258,7 @@ def simulate(
         wall_time_s=time.perf_counter() - wall0,
         status=status,
         message=message,
-        meta={"version": __version__, "t_end": float(t_end),
+        meta={"version": __version__, "t_end": float(t_end), "network": network,
               "controller_columns": _columns(system)},
     )
     if out is not None:

@@ -238,3 +238,23 @@ def test_rejects_network_gradient():
     smib = gf.load_case("paper-smib")
     with pytest.raises(InputError, match="network"):
         DynamicForm(System(smib, "ph-lvoc", {**ALPHA, "gradient": "network"}))
+
+
+def test_simulate_with_dynamic_network_matches_algebraic_steady_state(rand_case):
+    """gf.simulate(network="dynamic"): a fault and a load step; settles where the algebraic run does."""
+    import gridforming as gf
+
+    case = rand_case(8, n_bus=7, n_conv=3)
+    ev = [gf.BusFault(0.2, case.buses.names[3], x=0.05, duration=0.1), gf.LoadChange(0.5, scale=1.2)]
+    a = gf.simulate(case, "dvoc", t_end=15.0, events=ev, dt_out=0.05, rtol=1e-8, atol=1e-10)
+    d = gf.simulate(case, "dvoc", t_end=15.0, events=ev, dt_out=0.05, solver="rodas4", rtol=1e-7,
+                    atol=1e-9, network="dynamic")
+    assert d.meta["network"] == "dynamic" and len(d.state_names) == d.x.shape[1] > a.x.shape[1]
+    nx = a.x.shape[1]
+    assert np.max(np.abs(d.x[-1, :nx] - a.x[-1])) < 1e-6
+    assert np.max(np.abs(d.signal("P")[-1] - a.signal("P")[-1])) < 1e-6
+    # during the fault the line currents cannot jump: the dynamic transient differs
+    j = int(np.searchsorted(a.t, 0.2 + 0.002))
+    assert np.max(np.abs(d.signal("i")[j] - a.signal("i")[j])) > 1e-4
+    with pytest.raises(gf.InputError, match="rodas4"):
+        gf.simulate(case, "dvoc", t_end=1.0, network="dynamic")

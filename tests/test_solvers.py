@@ -123,12 +123,12 @@ def test_numba_cache_guard(tmp_path, monkeypatch):
 
     pkg = tmp_path / "pkg"
     (pkg / "__pycache__").mkdir(parents=True)
-    (pkg / "a.py").write_text("x = 1\n")
+    (pkg / "a.py").write_text("import numba\nx = 1\n")
     monkeypatch.setattr(nc, "PKG", pkg)
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     nc.ensure_consistent()
     cached = pkg / "__pycache__" / "a.f-1.py311.nbi"
     cached.write_text("stale")
     assert nc.ensure_consistent() is False and cached.exists()  # nothing changed
-    (pkg / "a.py").write_text("x = 2\n")
+    (pkg / "a.py").write_text("import numba\nx = 2\n")
     assert nc.ensure_consistent() is True and not cached.exists()
