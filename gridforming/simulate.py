@@ -173,11 +173,13 @@ def simulate(
             counters["network_factorizations"] += 1
         elif changed:
             system.update_sources(ctx.net_state)
-        if dyn is not None and changed:
+        if dyn is not None:
             from .dynamic import DynamicForm
 
-            dyn = DynamicForm(system)  # same state layout; algebraic rows re-solved
-            x = dyn.consistent(tn, x)
+            # new parameter rows or network: a new form (same state layout); algebraic rows re-solved
+            dyn = DynamicForm(system)
+            if changed:
+                x = dyn.consistent(tn, x)
 
     S[0] = signals(T[:1], X[:1])[0]
     filled = 1
@@ -269,14 +271,14 @@ def simulate(
 
 
 def _dae_form(system: System):
-    """The DAE form of the system's current network (kept while the network object is the same)."""
+    """The DAE form of the system's current network and parameters (rebuilt when either changes)."""
     from .dae import DaeForm
 
     cached = getattr(system, "_dae_form", None)
-    if cached is None or cached[0] is not system.net.arrays:
-        cached = (system.net.arrays, DaeForm(system))
+    if cached is None or cached[0] is not system.net.arrays or cached[1] is not system.sa:
+        cached = (system.net.arrays, system.sa, DaeForm(system))
         system._dae_form = cached
-    return cached[1]
+    return cached[2]
 
 
 class _Stop(Exception):

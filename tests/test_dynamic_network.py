@@ -258,3 +258,17 @@ def test_simulate_with_dynamic_network_matches_algebraic_steady_state(rand_case)
     assert np.max(np.abs(d.signal("i")[j] - a.signal("i")[j])) > 1e-4
     with pytest.raises(gf.InputError, match="rodas4"):
         gf.simulate(case, "dvoc", t_end=1.0, network="dynamic")
+
+
+def test_setpoint_event_reaches_the_dynamic_form(rand_case):
+    """A set-point change (parameters only) must reach the dynamic kernels: P follows it."""
+    import gridforming as gf
+
+    case = rand_case(8, n_bus=7, n_conv=3)
+    name = case.converters.names[0]
+    ev = [gf.SetPoint(0.2, name, P=0.05)]
+    a = gf.simulate(case, "ph-lvoc", t_end=8.0, events=ev, dt_out=0.05, rtol=1e-8, atol=1e-10)
+    d = gf.simulate(case, "ph-lvoc", t_end=8.0, events=ev, dt_out=0.05, solver="rodas4", rtol=1e-7,
+                    atol=1e-9, network="dynamic")
+    assert abs(a.signal("P", name)[-1] - 0.05) < 1e-3
+    assert np.max(np.abs(d.signal("P")[-1] - a.signal("P")[-1])) < 1e-5

@@ -109,7 +109,8 @@ def test_failed_run_keeps_partial_data(tmp_path):
 def test_rodas4_on_the_dae_form_matches_dopri5(rand_case):
     """The compiled stiff solver integrates states + node voltages with the sparse Jacobian."""
     case = rand_case(17, n_bus=8, n_conv=3)
-    ev = [gf.LoadChange(0.2, scale=1.3), gf.BusFault(0.5, case.buses.names[2], x=0.01, duration=0.1)]
+    ev = [gf.LoadChange(0.2, scale=1.3), gf.BusFault(0.5, case.buses.names[2], x=0.01, duration=0.1),
+          gf.SetPoint(0.9, case.converters.names[0], P=0.1)]  # parameters change: the form follows
     a = gf.simulate(case, "dvoc", t_end=1.5, events=ev, rtol=1e-9, atol=1e-11, dt_out=0.01)
     b = gf.simulate(case, "dvoc", t_end=1.5, events=ev, solver="rodas4", rtol=1e-7, atol=1e-9,
                     dt_out=0.01)
