@@ -115,6 +115,9 @@ def simulate(
         raise InputError(f"x0 must have {system.nx} entries, got shape {x.shape}")
     if network not in ("algebraic", "dynamic"):
         raise InputError(f'network must be "algebraic" or "dynamic", got {network!r}')
+    if slv.name == "rodas4" and system.sa.adj:
+        raise InputError('solver "rodas4" integrates the sparse DAE form, which the PH-LVOC `network` '
+                         "gradient mode does not have (its Jacobian is dense); use dopri5 or bdf")
     dyn = None
     if network == "dynamic":
         if slv.name != "rodas4":

@@ -151,3 +151,11 @@ def test_overloaded_slack_rejected():
     b.converter("big", "1", 1.0, 0.01j, mode="slack")
     with pytest.raises(PowerFlowError, match='converter "big" would deliver'):
         gf.dispatch(b.build())
+
+
+def test_solver_and_network_combinations_rejected():
+    case = gf.dispatch(small().build())
+    with pytest.raises(InputError, match="does not have"):
+        gf.simulate(case, "ph-lvoc", {"gradient": "network"}, t_end=0.1, solver="rodas4")
+    with pytest.raises(InputError, match='network must be "algebraic" or "dynamic"'):
+        gf.simulate(case, "dvoc", t_end=0.1, network="emt")
