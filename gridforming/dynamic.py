@@ -63,6 +63,7 @@ from .errors import InputError
 from .network.algebraic import source_voltages
 from .solvers.base import Problem
 from .solvers.rosenbrock import register_entry, rodas4_core
+from .system import _real_block, port_signals
 
 # endpoint kinds of a series element
 NODE, SOURCE, CONV = 0, 1, 2
@@ -178,24 +179,7 @@ def dyn_signals(ts, Z, args, dz, out):
         for gi in range(len(sa.codes)):
             idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
             ctl.dispatch_energy(sa.codes[gi], idx, d.v, d.iconv, sa.P, H)
-        for k in range(sa.nc):
-            vk = d.v[k]
-            ik = d.iconv[k]
-            o = sa.off[k]
-            r2 = vk.real ** 2 + vk.imag ** 2
-            s = vk * np.conj(ik)
-            out[n, 0, k] = np.sqrt(r2)
-            out[n, 1, k] = np.arctan2(vk.imag, vk.real)
-            out[n, 2, k] = s.real
-            out[n, 3, k] = s.imag
-            out[n, 4, k] = (vk.real * dz[o + 1] - vk.imag * dz[o]) / r2 if r2 > 0 else 0.0
-            out[n, 5, k] = abs(ik)
-            out[n, 6, k] = H[k]
-
-
-def _cblock(c: complex) -> np.ndarray:
-    """Real 2x2 form of multiplication by the complex number c."""
-    return np.array([[c.real, -c.imag], [c.imag, c.real]])
+        port_signals(n, d.v, d.iconv, dz, sa.off, H, out)
 
 
 class DynamicForm:
@@ -318,7 +302,7 @@ class DynamicForm:
         rr, cc, vv = [], [], []
 
         def add(r0, c0, c):
-            blk = _cblock(complex(c))
+            blk = _real_block(complex(c))
             for p in range(2):
                 for q in range(2):
                     rr.append(r0 + p)

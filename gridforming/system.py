@@ -136,6 +136,24 @@ def system_blocks(t, x, net, sa, buf, Fv, Fi, Fw, Gv, Gi):
 
 
 @nb.njit(cache=True, nogil=True)
+def port_signals(n, v, iconv, dx, off, H, out):
+    """Row n of the signals: |v|, angle, P, Q, d(arg v)/dt (rad/s), |i|, H per converter."""
+    for k in range(len(v)):
+        vk = v[k]
+        ik = iconv[k]
+        o = off[k]
+        r2 = vk.real ** 2 + vk.imag ** 2
+        s = vk * np.conj(ik)
+        out[n, 0, k] = np.sqrt(r2)
+        out[n, 1, k] = np.arctan2(vk.imag, vk.real)
+        out[n, 2, k] = s.real
+        out[n, 3, k] = s.imag
+        out[n, 4, k] = (vk.real * dx[o + 1] - vk.imag * dx[o]) / r2 if r2 > 0 else 0.0
+        out[n, 5, k] = abs(ik)
+        out[n, 6, k] = H[k]
+
+
+@nb.njit(cache=True, nogil=True)
 def system_signals(ts, X, net, sa, buf, dx, out):
     """Per saved time: |v|, angle, P, Q, f-deviation (rad/s), |i|, H (out[:, q, k])."""
     nt = len(ts)
@@ -146,19 +164,7 @@ def system_signals(ts, X, net, sa, buf, dx, out):
         for gi in range(len(sa.codes)):
             idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
             ctl.dispatch_energy(sa.codes[gi], idx, buf.v, buf.iconv, sa.P, H)
-        for k in range(sa.nc):
-            vk = buf.v[k]
-            ik = buf.iconv[k]
-            o = sa.off[k]
-            r2 = vk.real ** 2 + vk.imag ** 2
-            s = vk * np.conj(ik)
-            out[n, 0, k] = np.sqrt(r2)
-            out[n, 1, k] = np.arctan2(vk.imag, vk.real)
-            out[n, 2, k] = s.real
-            out[n, 3, k] = s.imag
-            out[n, 4, k] = (vk.real * dx[o + 1] - vk.imag * dx[o]) / r2 if r2 > 0 else 0.0
-            out[n, 5, k] = abs(ik)
-            out[n, 6, k] = H[k]
+        port_signals(n, buf.v, buf.iconv, dx, sa.off, H, out)
 
 
 def _real_block(c: complex) -> np.ndarray:

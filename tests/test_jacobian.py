@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from tests_helpers import fd_jac, rel_err
 
 from gridforming.events import (
     BusShunt,
@@ -25,19 +26,6 @@ CONFIGS = [
     ("ph15", {"s_q_mode": "boundary"}),
     ("ph15", {"s_q_mode": "plus"}),
 ]
-
-
-def fd_jac(f, x, eps=1e-6):
-    cols = []
-    for j in range(len(x)):
-        e = np.zeros_like(x)
-        e[j] = eps
-        cols.append((f(x + e) - f(x - e)) / (2 * eps))
-    return np.column_stack(cols)
-
-
-def rel_err(J, Jfd):
-    return np.max(np.abs(J - Jfd)) / max(np.max(np.abs(Jfd)), 1.0)
 
 
 def perturbed(sysm, seed, scale=0.05):

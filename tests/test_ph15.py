@@ -21,25 +21,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tests_helpers import fd_jac, rel_err
 
 import gridforming as gf
 from gridforming.controllers import ph15
 from gridforming.errors import InputError
 
 MODES = ("boundary", "hysteresis", "plus")
-
-
-def fd_jac(f, x, eps=1e-6):
-    cols = []
-    for j in range(len(x)):
-        e = np.zeros_like(x)
-        e[j] = eps
-        cols.append((f(x + e) - f(x - e)) / (2 * eps))
-    return np.column_stack(cols)
-
-
-def rel_err(J, Jfd):
-    return np.max(np.abs(J - Jfd)) / max(np.max(np.abs(Jfd)), 1.0)
 
 
 def vstates(sysm):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from ._common import wrms_norm
 from .base import STATUS_TEXT, Problem, SegmentResult, Solver
 
 _C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
@@ -37,15 +38,7 @@ _P = np.array([
 ])
 
 
-@nb.njit(cache=True, nogil=True)
-def _norm(e, x, xn, rtol, atol):
-    s = 0.0
-    n = len(e)
-    for i in range(n):
-        sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
-        r = e[i] / sc
-        s += r * r
-    return np.sqrt(s / max(n, 1))
+_norm = wrms_norm
 
 
 @nb.njit(nogil=True, inline="always")

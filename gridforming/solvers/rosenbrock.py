@@ -73,6 +73,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..network.sparse_lu import Symbolic, _numeric
+from ._common import wrms_norm
 from .base import STATUS_TEXT, Problem, SegmentResult, Solver
 
 GAMMA = 0.25
@@ -116,15 +117,7 @@ JAC_MAX_AGE = 20  # ... for at most this many accepted steps
 _STEPS, _ACC, _REJ, _RHS, _JAC, _LU = range(6)
 
 
-@nb.njit(cache=True, nogil=True)
-def _norm(e, x, xn, rtol, atol):
-    s = 0.0
-    n = len(e)
-    for i in range(n):
-        sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
-        r = e[i] / sc
-        s += r * r
-    return np.sqrt(s / max(n, 1))
+_norm = wrms_norm
 
 
 @nb.njit(cache=True, nogil=True)
