@@ -23,7 +23,9 @@ every 0.01 s, by
     ctrl).P``, and ``scipy.integrate.solve_ivp(method="RK45")`` on the two
     pieces [0, 0.2] and [0.2, t_end] with a re-factorization at the load step;
 (c) scipy BDF through the platform (``solver="bdf"``, with the analytic dense
-    Jacobian of the network-eliminated ODE), only up to ``--bdf-max-n``.
+    Jacobian of the network-eliminated ODE), only up to ``--bdf-max-n``;
+(d) the platform's compiled Rodas4 (``solver="rodas4"``) on the sparse DAE
+    form (states + node voltages, sparse analytic Jacobian, mass diag(I, 0)).
 
 Reported: seconds per simulated second, the ratios (b)/(a) and (c)/(a), the
 largest state difference between (a) and (b), (a) and (c) on the common output
@@ -538,6 +540,8 @@ def parse_args(argv=None):
                    help="for runs shorter than --repeat-below, keep repeating (max 30) until this many s")
     p.add_argument("--skip-baseline-above", type=int, default=0,
                    help="skip the numpy/RK45 baseline (b) for N above this (0: never skip)")
+    p.add_argument("--no-rodas", action="store_true",
+                   help="skip (d): the platform's compiled Rodas4 on the sparse DAE form")
     p.add_argument("--bdf-max-n", type=int, default=1000,
                    help="largest N for scipy BDF (c); its dense 2N x 2N Jacobian is O(N^2) memory, "
                         "O(N^3) per LU")
@@ -582,6 +586,8 @@ def main(argv=None) -> int:
         warm[ctrl] = time.perf_counter() - t0
         if any(n <= args.bdf_max_n for n in args.sizes):
             run_platform(c10, ctrl, "bdf", args)
+        if not args.no_rodas:
+            run_platform(c10, ctrl, "rodas4", args)
         NumpyBaseline(c10, ctrl, gf.System(c10, ctrl).P).run(
             np.arange(3) * 0.01, 0.02, 0.01, args.load_scale, args.rtol, args.atol)
     print("in-process first simulate call per controller, in order (JIT compile or cache load + run, "
@@ -638,6 +644,13 @@ def main(argv=None) -> int:
                 row["c_skipped"] = (f"N > {args.bdf_max_n}: the dense 2N x 2N Jacobian "
                                     f"({(2 * n) ** 2 * 8 / 1e9:.1f} GB per copy, O(N^3) LU each "
                                     "step; the platform refuses the dense Kron map above 4000 converters)")
+            # (d) the platform's compiled stiff solver on the sparse DAE form
+            if not args.no_rodas:
+                d = best_of(lambda case=case, ctrl=ctrl: run_platform(case, ctrl, "rodas4", args),
+                            args.repeats, args.repeat_below, args.min_repeat_time)
+                run_d = d.pop("run")
+                row["d"] = d
+                row["diff_ad"] = max_diff(run_a.t, run_a.x, run_d.t, run_d.x)
             row["other_cores_busy"] = mon.other_cores()
             rows.append(row)
             _print_row_progress(row, args)
@@ -711,10 +724,11 @@ def _table(result):
     t_end = result["args"]["t_end"]
     head = ["N", "ctrl", "(a) s/s", "(a) integ", "(a) factor", "(a) signals", "(a) rhs",
             "(b) s/s", "(b) integ", "(b) rhs", "(b)/(a)", "(b)/(a) integ", "(c) s/s", "(c)/(a)",
-            "(c)/(a) integ", "max|a-b|", "max|a-c|", "|f_a-f_b|"]
+            "(c)/(a) integ", "(d) s/s", "(d) integ", "(d) steps", "max|a-b|", "max|a-c|", "max|a-d|",
+            "|f_a-f_b|"]
     body = []
     for r in result["rows"]:
-        a, b, c = r["a"], r.get("b"), r.get("c")
+        a, b, c, d = r["a"], r.get("b"), r.get("c"), r.get("d")
         body.append([
             str(r["N"]), r["controller"], fmt(a["total"] / t_end), fmt(a["integrate"] / t_end),
             fmt(a["factor"]), fmt(a["signals"]), str(a["stats"]["rhs"]),
@@ -723,7 +737,10 @@ def _table(result):
             fmt(b["total"] / a["total"]) if b else "-", fmt(b["integrate"] / a["integrate"]) if b else "-",
             fmt(c["total"] / t_end) if c else "skip", fmt(c["total"] / a["total"]) if c else "-",
             fmt(c["integrate"] / a["integrate"]) if c else "-",
-            fmt(r.get("diff_ab")), fmt(r.get("diff_ac")), fmt(r.get("rhs_check_maxabs")),
+            fmt(d["total"] / t_end) if d else "skip", fmt(d["integrate"] / t_end) if d else "-",
+            str(d["stats"]["steps"]) if d else "-",
+            fmt(r.get("diff_ab")), fmt(r.get("diff_ac")), fmt(r.get("diff_ad")),
+            fmt(r.get("rhs_check_maxabs")),
         ])
     return head, body
 
