@@ -150,46 +150,50 @@ class DaeForm:
         nx = system.nx
         nB = int(a.nB)
         n = nx + 2 * nB
-        rows: list = []
-        cols: list = []
-        tags: list = []  # (kind, k, entry) for variable entries; ("c", value) for constants
-        const_vals: list = []
-
+        nc = int(sa.nc)
         ns = np.array([len(m.STATES) for m in system.modules], np.int64)
         NS = int(ns.max())
+        off = sa.off.astype(np.int64)
+        jb = a.pcc_b.astype(np.int64)
+        R, C, KIND, KK, ENT, VAL = [], [], [], [], [], []  # kind 0: A, 1: B, 2: constant
 
-        def block(r0, c0, tag_kind, k, nr, ncol, stride):
-            for p in range(nr):
-                for q in range(ncol):
-                    rows.append(r0 + p)
-                    cols.append(c0 + q)
-                    tags.append((tag_kind, k, stride * p + q))
+        def put(r, c, kind, k, ent, val):
+            R.append(r.ravel())
+            C.append(c.ravel())
+            KIND.append(np.full(r.size, kind, np.int64))
+            KK.append(np.broadcast_to(k, r.shape).ravel())
+            ENT.append(np.broadcast_to(ent, r.shape).ravel())
+            VAL.append(np.broadcast_to(val, r.shape).ravel().astype(float))
 
-        for k in range(int(sa.nc)):
-            o = int(sa.off[k])
-            block(o, o, "A", k, ns[k], ns[k], NS)
-            jb = int(a.pcc_b[k])
-            if jb >= 0:
-                block(o, nx + 2 * jb, "B", k, ns[k], 2, 2)
-                yk = -a.yc[k] if sa.active[k] != 0.0 else 0.0
-                blk = np.array([[yk.real, -yk.imag], [yk.imag, yk.real]])
-                for p in range(2):
-                    for q in range(2):
-                        rows.append(nx + 2 * jb + p)
-                        cols.append(o + q)
-                        tags.append(("c", len(const_vals), 0))
-                        const_vals.append(blk[p, q])
+        for m in np.unique(ns):  # converters with the same number of states, vectorized
+            ks = np.flatnonzero(ns == m)
+            p = np.arange(m)[None, :, None]
+            q = np.arange(m)[None, None, :]
+            o = off[ks][:, None, None]
+            kk = ks[:, None, None]
+            put(o + p + 0 * q, o + q + 0 * p, 0, kk, p * NS + q, 0.0)
+            ksb = ks[jb[ks] >= 0]
+            o = off[ksb][:, None, None]
+            jj = jb[ksb][:, None, None]
+            kk = ksb[:, None, None]
+            q2 = np.arange(2)[None, None, :]
+            put(o + p + 0 * q2, nx + 2 * jj + q2 + 0 * p, 1, kk, 2 * p + q2, 0.0)
+        # network rows on the converter voltages: the real form of -y_c (0 when tripped)
+        kb = np.flatnonzero(jb >= 0)
+        yk = np.where(sa.active[kb] != 0.0, -a.yc[kb], 0.0)
+        blk = np.stack([np.stack([yk.real, -yk.imag], -1), np.stack([yk.imag, yk.real], -1)], -2)
+        p2 = np.arange(2)[None, :, None]
+        q2 = np.arange(2)[None, None, :]
+        put(nx + 2 * jb[kb][:, None, None] + p2 + 0 * q2, off[kb][:, None, None] + q2 + 0 * p2, 2, 0,
+            0, blk)
         Ybb = net.Ybb.tocoo()
-        for r, c, yv in zip(Ybb.row, Ybb.col, Ybb.data):
-            blk = np.array([[yv.real, -yv.imag], [yv.imag, yv.real]])
-            for p in range(2):
-                for q in range(2):
-                    rows.append(nx + 2 * int(r) + p)
-                    cols.append(nx + 2 * int(c) + q)
-                    tags.append(("c", len(const_vals), 0))
-                    const_vals.append(blk[p, q])
-        rows = np.asarray(rows, np.int64)
-        cols = np.asarray(cols, np.int64)
+        yv = Ybb.data
+        blk = np.stack([np.stack([yv.real, -yv.imag], -1), np.stack([yv.imag, yv.real], -1)], -2)
+        put(nx + 2 * Ybb.row.astype(np.int64)[:, None, None] + p2 + 0 * q2,
+            nx + 2 * Ybb.col.astype(np.int64)[:, None, None] + q2 + 0 * p2, 2, 0, 0, blk)
+        rows, cols = np.concatenate(R), np.concatenate(C)
+        kind, kidx, ent, cval_all = (np.concatenate(KIND), np.concatenate(KK), np.concatenate(ENT),
+                                     np.concatenate(VAL))
         order = np.lexsort((rows, cols))  # CSC order: by column, then row
         pos = np.empty(len(order), np.int64)
         pos[order] = np.arange(len(order))
@@ -200,19 +204,14 @@ class DaeForm:
         np.add.at(indptr, sc + 1, 1)
         indptr = np.cumsum(indptr)
         self.pattern = (indptr, sr.astype(np.int64), n)
-        nc = int(sa.nc)
         posA = -np.ones((nc, NS * NS), np.int64)
         posB = -np.ones((nc, 2 * NS), np.int64)
-        cpos = []
-        cval = []
-        for e, (kind, k, ent) in enumerate(tags):
-            if kind == "A":
-                posA[k, ent] = pos[e]
-            elif kind == "B":
-                posB[k, ent] = pos[e]
-            else:
-                cpos.append(pos[e])
-                cval.append(const_vals[k])
+        sel = kind == 0
+        posA[kidx[sel], ent[sel]] = pos[sel]
+        sel = kind == 1
+        posB[kidx[sel], ent[sel]] = pos[sel]
+        sel = kind == 2
+        cpos, cval = pos[sel], cval_all[sel]
         Ycsr = net.Ybb.tocsr()
         Ycsr.sort_indices()
         z3 = np.zeros((nc, 2, 2))
