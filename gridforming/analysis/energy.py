@@ -149,12 +149,14 @@ class SMIBEnergy:
         return gP, gQ
 
     def grad(self, v) -> np.ndarray:
-        """grad H, eq. (16)."""
+        """grad H, eq. (16) (NaN at v = 0, where vhat is undefined)."""
         v = np.asarray(v, float)
         P, Q = self.PQ(v)
         rho = np.hypot(v[..., 0], v[..., 1])[..., None]
         gP, gQ = self.grad_PQ(v)
-        return ((rho - self.rho_ref) / rho) * v + self.alpha * (
+        with np.errstate(invalid="ignore", divide="ignore"):
+            radial = ((rho - self.rho_ref) / rho) * v
+        return radial + self.alpha * (
             (P - self.P_ref)[..., None] * gP + (Q - self.Q_ref)[..., None] * gQ)
 
     def hessian(self, v) -> np.ndarray:
