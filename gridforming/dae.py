@@ -137,7 +137,29 @@ def dae_jac_kernel(t, z, vals, args):
                 vals[dae.posB[k, 2 * p + 1]] = -m1 if on else 0.0
 
 
-class DaeForm:
+class CompiledForm:
+    """Shared solver-facing part of a compiled DAE form (``n``, ``pattern``, ``mass_diag``,
+    ``args`` and ``kernels()`` = (F kernel, Jacobian kernel) set by the subclass)."""
+
+    def problem(self) -> Problem:
+        """The solver-facing description: kernels, fixed pattern, 0/1 mass diagonal."""
+        f, j = self.kernels()
+        return Problem(rhs=self.residual, n=self.n, kernel=(f, self.args), jac_kernel=(j, self.args),
+                       jac_pattern=self.pattern, mass_diag=self.mass_diag, autonomous=False)
+
+    def residual(self, t: float, z: np.ndarray) -> np.ndarray:
+        dz = np.zeros(self.n)
+        self.kernels()[0](float(t), np.ascontiguousarray(z, float), dz, self.args)
+        return dz
+
+    def jacobian(self, t: float, z: np.ndarray) -> sp.csc_matrix:
+        vals = np.zeros(len(self.pattern[1]))
+        self.kernels()[1](float(t), np.ascontiguousarray(z, float), vals, self.args)
+        indptr, indices, n = self.pattern
+        return sp.csc_matrix((vals, indices, indptr), shape=(n, n))
+
+
+class DaeForm(CompiledForm):
     """Pattern, positions and compiled arguments of a system's DAE (one topology)."""
 
     def __init__(self, system):
@@ -227,22 +249,8 @@ class DaeForm:
         self.mass_diag = np.concatenate([np.ones(nx), np.zeros(2 * nB)])
         self.args = (a, sa, system.buf, self.arrays)
 
-    def problem(self) -> Problem:
-        """The solver-facing description: kernels, fixed pattern, mass diagonal."""
-        return Problem(rhs=self.residual, n=self.n, kernel=(dae_kernel, self.args),
-                       jac_kernel=(dae_jac_kernel, self.args), jac_pattern=self.pattern,
-                       mass_diag=self.mass_diag, autonomous=False)
-
-    def residual(self, t: float, z: np.ndarray) -> np.ndarray:
-        dz = np.zeros(self.n)
-        dae_kernel(float(t), np.ascontiguousarray(z, float), dz, self.args)
-        return dz
-
-    def jacobian(self, t: float, z: np.ndarray) -> sp.csc_matrix:
-        vals = np.zeros(len(self.pattern[1]))
-        dae_jac_kernel(float(t), np.ascontiguousarray(z, float), vals, self.args)
-        indptr, indices, n = self.pattern
-        return sp.csc_matrix((vals, indices, indptr), shape=(n, n))
+    def kernels(self):
+        return dae_kernel, dae_jac_kernel
 
 
 @nb.njit(cache=True, nogil=True)

@@ -59,9 +59,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from . import controllers as ctl
+from .dae import CompiledForm
 from .errors import InputError
 from .network.algebraic import source_voltages
-from .solvers.base import Problem
 from .solvers.rosenbrock import register_entry, rodas4_core
 from .system import _real_block, port_signals
 
@@ -182,7 +182,7 @@ def dyn_signals(ts, Z, args, dz, out):
         port_signals(n, d.v, d.iconv, dz, sa.off, H, out)
 
 
-class DynamicForm:
+class DynamicForm(CompiledForm):
     """Dynamic-network DAE of a system for its current :class:`NetworkState` (one topology).
 
     ``net_state`` defaults to ``system.net_state``.  Attributes: ``n``, ``nx``, ``n_elements``,
@@ -409,22 +409,8 @@ class DynamicForm:
                              "admittance (give them line charging or a shunt)") from None
 
     # ------------------------------------------------------------------
-    def problem(self) -> Problem:
-        """The solver-facing description: kernels, fixed pattern, 0/1 mass diagonal."""
-        return Problem(rhs=self.residual, n=self.n, kernel=(dyn_kernel, self.args),
-                       jac_kernel=(dyn_jac_kernel, self.args), jac_pattern=self.pattern,
-                       mass_diag=self.mass_diag, autonomous=False)
-
-    def residual(self, t: float, z: np.ndarray) -> np.ndarray:
-        dz = np.zeros(self.n)
-        dyn_kernel(float(t), np.ascontiguousarray(z, float), dz, self.args)
-        return dz
-
-    def jacobian(self, t: float, z: np.ndarray) -> sp.csc_matrix:
-        vals = np.zeros(len(self.pattern[1]))
-        dyn_jac_kernel(float(t), np.ascontiguousarray(z, float), vals, self.args)
-        indptr, indices, n = self.pattern
-        return sp.csc_matrix((vals, indices, indptr), shape=(n, n))
+    def kernels(self):
+        return dyn_kernel, dyn_jac_kernel
 
     def initial_state(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:
         """z = [x, i_E, V_N] with the network at steady state for the controller states x.
