@@ -24,7 +24,7 @@ import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
-from . import controllers as ctl
+from .converter import conv_blocks, conv_rhs
 from .errors import InputError
 from .network.algebraic import source_voltages
 from .solvers.base import Problem
@@ -59,16 +59,7 @@ def dae_kernel(t, z, dz, args):
     net, sa, buf, dae = args
     _ports_from_z(t, z, net, sa, buf, dae)
     nx = dae.nx
-    xs = z[:nx]
-    dxs = dz[:nx]
-    for gi in range(len(sa.codes)):
-        idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
-        ctl.dispatch_rhs(sa.codes[gi], xs, dxs, idx, sa.off, buf.v, buf.iconv, buf.w, sa.P)
-    for k in range(sa.nc):
-        if sa.active[k] == 0.0:
-            o = sa.off[k]
-            for q in range(dae.ns[k]):
-                dz[o + q] = 0.0
+    conv_rhs(z[:nx], dz[:nx], sa, buf.v, buf.iconv, buf.w)
     VB = dae.VB
     for j in range(dae.nB):
         g = 0j
@@ -92,29 +83,10 @@ def dae_jac_kernel(t, z, vals, args):
     net, sa, buf, dae = args
     _ports_from_z(t, z, net, sa, buf, dae)
     nx = dae.nx
-    xs = z[:nx]
-    for gi in range(len(sa.codes)):
-        idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
-        ctl.dispatch_jac(sa.codes[gi], xs, idx, sa.off, buf.v, buf.iconv, buf.w, sa.P,
-                         dae.Fv, dae.Fi, dae.Fw, dae.Gv, dae.Gi)
+    conv_blocks(z[:nx], sa, buf.v, buf.iconv, buf.w, dae.Fv, dae.Fi, dae.Fw, dae.Gv, dae.Gi)
     for p in range(len(dae.const_pos)):
         vals[dae.const_pos[p]] = dae.const_val[p]
-    NS = dae.Jxx.shape[1]
-    for k in range(sa.nc):
-        for p in range(NS):
-            for q in range(NS):
-                dae.Jxx[k, p, q] = 0.0
-            dae.Jxi[k, p, 0] = 0.0
-            dae.Jxi[k, p, 1] = 0.0
-        for p in range(2):
-            for q in range(2):
-                dae.Jxx[k, p, q] = dae.Fv[k, p, q]
-                dae.Jxi[k, p, q] = dae.Fi[k, p, q]
-    if NS > 2:
-        for gi in range(len(sa.codes)):
-            idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
-            ctl.dispatch_jac_extra(sa.codes[gi], xs, idx, sa.off, buf.v, buf.iconv, sa.P, dae.Jxx,
-                                   dae.Jxi)
+    NS = sa.Jxx.shape[1]
     for k in range(sa.nc):
         on = sa.active[k] != 0.0
         c = net.ycs[k]
@@ -123,10 +95,10 @@ def dae_jac_kernel(t, z, vals, args):
         n_k = dae.ns[k]
         for p in range(n_k):
             # Jxi[p] @ [[cr, -ci], [ci, cr]]: the current's dependence on v_k (+) and V_pcc (-)
-            m0 = dae.Jxi[k, p, 0] * cr + dae.Jxi[k, p, 1] * ci
-            m1 = -dae.Jxi[k, p, 0] * ci + dae.Jxi[k, p, 1] * cr
+            m0 = sa.Jxi[k, p, 0] * cr + sa.Jxi[k, p, 1] * ci
+            m1 = -sa.Jxi[k, p, 0] * ci + sa.Jxi[k, p, 1] * cr
             for q in range(n_k):
-                val = dae.Jxx[k, p, q]
+                val = sa.Jxx[k, p, q]
                 if q == 0:
                     val += m0
                 elif q == 1:
@@ -173,8 +145,8 @@ class DaeForm(CompiledForm):
         nB = int(a.nB)
         n = nx + 2 * nB
         nc = int(sa.nc)
-        ns = np.array([len(m.STATES) for m in system.modules], np.int64)
-        NS = int(ns.max())
+        ns = system.ns
+        NS = int(sa.Jxx.shape[1])
         off = sa.off.astype(np.int64)
         jb = a.pcc_b.astype(np.int64)
         R, C, KIND, KK, ENT, VAL = [], [], [], [], [], []  # kind 0: A, 1: B, 2: constant

@@ -58,10 +58,11 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from . import controllers as ctl
+from .converter import conv_blocks, conv_rhs, conv_signal_extras
 from .dae import CompiledForm
 from .errors import InputError
 from .network.algebraic import source_voltages
+from .results import SIGNAL_UNITS, SIGNALS
 from .solvers.rosenbrock import register_entry, rodas4_core
 from .system import _real_block, port_signals
 
@@ -108,16 +109,7 @@ def dyn_kernel(t, z, dz, args):
     sa, d = args
     _unpack(t, z, sa, d)
     nx = d.nx
-    xs = z[:nx]
-    dxs = dz[:nx]
-    for gi in range(len(sa.codes)):
-        idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
-        ctl.dispatch_rhs(sa.codes[gi], xs, dxs, idx, sa.off, d.v, d.iconv, d.w, sa.P)
-    for k in range(sa.nc):
-        if sa.active[k] == 0.0:
-            o = sa.off[k]
-            dz[o] = 0.0
-            dz[o + 1] = 0.0
+    conv_rhs(z[:nx], dz[:nx], sa, d.v, d.iconv, d.w)
     b = nx + 2 * d.ne
     for j in range(d.nn):
         g = -d.ysc[j] * d.V[j]
@@ -147,26 +139,18 @@ def dyn_jac_kernel(t, z, vals, args):
     """Values of dF/dz in the fixed CSC pattern of :class:`DynamicForm`."""
     sa, d = args
     _unpack(t, z, sa, d)
-    xs = z[:d.nx]
-    for gi in range(len(sa.codes)):
-        idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
-        ctl.dispatch_jac(sa.codes[gi], xs, idx, sa.off, d.v, d.iconv, d.w, sa.P,
-                         d.Fv, d.Fi, d.Fw, d.Gv, d.Gi)
+    conv_blocks(z[:d.nx], sa, d.v, d.iconv, d.w, d.Fv, d.Fi, d.Fw, d.Gv, d.Gi)
     for p in range(len(d.const_pos)):
         vals[d.const_pos[p]] = d.const_val[p]
+    NS = sa.Jxx.shape[1]
     for k in range(sa.nc):
         on = sa.active[k] != 0.0
         s = d.scale[k]
-        Fv = d.Fv[k]
-        Fi = d.Fi[k]
-        vals[d.posA[k, 0]] = Fv[0, 0] if on else 0.0
-        vals[d.posA[k, 1]] = Fv[0, 1] if on else 0.0
-        vals[d.posA[k, 2]] = Fv[1, 0] if on else 0.0
-        vals[d.posA[k, 3]] = Fv[1, 1] if on else 0.0
-        vals[d.posI[k, 0]] = s * Fi[0, 0] if on else 0.0
-        vals[d.posI[k, 1]] = s * Fi[0, 1] if on else 0.0
-        vals[d.posI[k, 2]] = s * Fi[1, 0] if on else 0.0
-        vals[d.posI[k, 3]] = s * Fi[1, 1] if on else 0.0
+        for p in range(sa.ns[k]):
+            for q in range(sa.ns[k]):
+                vals[d.posA[k, p * NS + q]] = sa.Jxx[k, p, q] if on else 0.0
+            vals[d.posI[k, 2 * p]] = s * sa.Jxi[k, p, 0] if on else 0.0
+            vals[d.posI[k, 2 * p + 1]] = s * sa.Jxi[k, p, 1] if on else 0.0
 
 
 @nb.njit(cache=True, nogil=True)
@@ -174,12 +158,11 @@ def dyn_signals(ts, Z, args, dz, out):
     """Per saved time: |v|, angle, P, Q, f-deviation (rad/s), |i|, H (out[:, q, k])."""
     sa, d = args
     H = np.zeros(sa.nc)
+    extra = np.zeros((4, sa.nc))
     for n in range(len(ts)):
         dyn_kernel(ts[n], Z[n], dz, args)
-        for gi in range(len(sa.codes)):
-            idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
-            ctl.dispatch_energy(sa.codes[gi], idx, d.v, d.iconv, sa.P, H)
-        port_signals(n, d.v, d.iconv, dz, sa.off, H, out)
+        conv_signal_extras(Z[n][:d.nx], sa, d.v, d.iconv, d.w, H, extra)
+        port_signals(n, d.v, d.iconv, dz, sa.off, H, extra, out)
 
 
 class DynamicForm(CompiledForm):
@@ -192,8 +175,8 @@ class DynamicForm(CompiledForm):
     each node), ``capacitance`` (C_j), ``shunt`` (y_j), ``element_names``.
     """
 
-    SIGNALS = ("v", "angle", "P", "Q", "f", "i", "H")
-    SIGNAL_UNITS = ("pu", "rad", "pu", "pu", "Hz", "pu", "pu")
+    SIGNALS = SIGNALS
+    SIGNAL_UNITS = SIGNAL_UNITS
 
     def __init__(self, system, net_state=None, c_reg: float = 1e-3):
         if system.sa.adj:
@@ -332,17 +315,25 @@ class DynamicForm(CompiledForm):
                            shape=(n, n)).tocsc()
         Cm.sum_duplicates()
         Cm.sort_indices()
-        vr, vc = [], []
+        vr, vc, vk, ve, vkind = [], [], [], [], []
+        NS = int(sa.Jxx.shape[1])
         for k in range(nc):
             o = int(sa.off[k])
-            for p in range(2):
-                for q in range(2):
+            m = int(system.ns[k])
+            for p in range(m):
+                for q in range(m):
                     vr.append(o + p)
                     vc.append(o + q)
-            for p in range(2):
+                    vk.append(k)
+                    ve.append(p * NS + q)
+                    vkind.append(0)
+            for p in range(m):
                 for q in range(2):
                     vr.append(o + p)
                     vc.append(eb + 2 * int(cel[k]) + q)
+                    vk.append(k)
+                    ve.append(2 * p + q)
+                    vkind.append(1)
         Cc = Cm.tocoo()
         allr = np.concatenate([Cc.row.astype(np.int64), np.asarray(vr, np.int64)])
         allc = np.concatenate([Cc.col.astype(np.int64), np.asarray(vc, np.int64)])
@@ -359,9 +350,13 @@ class DynamicForm(CompiledForm):
         pos = np.searchsorted(ukeys, keys)
         nconst = len(Cc.data)
         const_pos = pos[:nconst].astype(np.int64)
-        vpos = pos[nconst:].reshape(nc, 2, 4) if nc else np.zeros((0, 2, 4), np.int64)
-        posA = np.ascontiguousarray(vpos[:, 0, :], np.int64)
-        posI = np.ascontiguousarray(vpos[:, 1, :], np.int64)
+        vpos = pos[nconst:]
+        vk, ve, vkind = (np.asarray(vk, np.int64), np.asarray(ve, np.int64),
+                         np.asarray(vkind, np.int64))
+        posA = -np.ones((nc, NS * NS), np.int64)
+        posI = -np.ones((nc, 2 * NS), np.int64)
+        posA[vk[vkind == 0], ve[vkind == 0]] = vpos[vkind == 0]
+        posI[vk[vkind == 1], ve[vkind == 1]] = vpos[vkind == 1]
         z3 = np.zeros((nc, 2, 2))
         c = lambda m: np.zeros(m, complex)  # noqa: E731
         self.arrays = DynArrays(

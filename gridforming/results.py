@@ -4,7 +4,11 @@ Signals (per converter, per unit on the converter's own rating unless
 stated): ``v`` |v| (pu), ``angle`` arg v (rad), ``P`` and ``Q`` at the
 converter voltage node (pu), ``f`` frequency f0 + (d arg v/dt)/(2 pi) (Hz,
 MODEL.md 1), ``i`` current magnitude (pu), ``H`` the controller's storage
-function (pu; NaN where the controller has none).  ``unit="phys"`` converts
+function (pu; NaN where the controller has none), ``i_conv`` the converter (bridge) current
+magnitude (the inductor current at the ``lc`` fidelity, = ``i`` at ``ideal``), ``i_ratio`` =
+i_conv / i_max (above 1: overcurrent), ``sat`` the current-reference saturation activity
+1 - i_max / |i_ref| (0 when not saturated), ``z_vi`` |Z_v| of the virtual-impedance limiter
+(pu; 0 when inactive) (:mod:`gridforming.inner`).  ``unit="phys"`` converts
 to kV (line-to-line RMS), rad, MW, Mvar, Hz, kA; ``unit="sys"`` gives P, Q
 and i per unit on the case's system base.
 """
@@ -18,9 +22,10 @@ import numpy as np
 from .case import Case
 from .errors import InputError
 
-SIGNALS = ("v", "angle", "P", "Q", "f", "i", "H")
-SIGNAL_UNITS = ("pu", "rad", "pu", "pu", "Hz", "pu", "pu")
-PHYS_UNITS = {"v": "kV", "angle": "rad", "P": "MW", "Q": "Mvar", "f": "Hz", "i": "kA", "H": "pu"}
+SIGNALS = ("v", "angle", "P", "Q", "f", "i", "H", "i_conv", "i_ratio", "sat", "z_vi")
+SIGNAL_UNITS = ("pu", "rad", "pu", "pu", "Hz", "pu", "pu", "pu", "-", "-", "pu")
+PHYS_UNITS = {"v": "kV", "angle": "rad", "P": "MW", "Q": "Mvar", "f": "Hz", "i": "kA", "H": "pu",
+              "i_conv": "kA", "i_ratio": "-", "sat": "-", "z_vi": "pu"}
 
 
 @dataclass
@@ -87,7 +92,7 @@ class Run:
             return vb
         if name in ("P", "Q"):
             return cv.s_mva.copy()
-        if name == "i":
+        if name in ("i", "i_conv"):
             return cv.s_mva / (np.sqrt(3) * vb)
         return np.ones(len(cv))
 
@@ -147,6 +152,11 @@ class Run:
                          f"{r['df_max_Hz']:12.4f}")
         if len(rows) > 12:
             lines.insert(8, f"... ({len(rows) - 12} more converters)")
+        oc = self.meta.get("overcurrent") or {}
+        if oc:
+            worst = sorted(oc.items(), key=lambda kv: -kv[1]["peak_ratio"])[:5]
+            lines.append(f"overcurrent (|i_conv| > i_max) at {len(oc)} converter(s): " + ", ".join(
+                f"{n} {d['peak_ratio']:.2f} x i_max at {d['t_s']:.4g} s" for n, d in worst))
         if self.message:
             lines.append(self.message)
         return "\n".join(lines)

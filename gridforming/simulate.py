@@ -16,7 +16,7 @@ import uuid
 
 import numpy as np
 
-from . import __version__
+from . import __version__, inner
 from .case import Case
 from .errors import InputError, SimulationError
 from .events import Event, EventContext
@@ -62,6 +62,7 @@ def simulate(
     run_id: str | None = None,
     out=None,
     network: str = "algebraic",
+    fidelity="ideal",
 ) -> Run:
     """Simulate ``case`` with ``controller`` on every converter.
 
@@ -83,6 +84,11 @@ def simulate(
     network : "algebraic" (quasi-static phasors, MODEL.md 2 item 1) or "dynamic"
         (RL branch currents and bus voltages as states, MODEL.md 2 item 2; needs
         ``solver="rodas4"``; the run's states then include the network states).
+    fidelity : "ideal" or "lc" for all converters, or {converter: fidelity}
+        (:mod:`gridforming.inner`; its parameters, e.g. ``l_f``, ``limiter``,
+        ``i_max``, go into ``params`` / ``converter_params`` like a controller's).
+        The ``lc`` filter and inner loops are stiff (eigenvalues of 1e3-1e4 1/s):
+        use ``solver="rodas4"``.
     """
     from .network.powerflow import dispatch as _dispatch
 
@@ -93,7 +99,7 @@ def simulate(
         case = _dispatch(case)
     else:
         case.validate()
-    system = System(case, controller, params, converter_params)
+    system = System(case, controller, params, converter_params, fidelity=fidelity)
     system.load_state = case.loads.s.astype(complex).copy()
     slv = make_solver(solver, rtol, atol, **(solver_options or {}))
     slv.reset()
@@ -252,7 +258,8 @@ def simulate(
         case=case,
         controllers=list(system.controller_names),
         params=system.P.copy(),
-        param_names={m.NAME: [p.name for p in m.PARAMS] for m in set(system.modules)},
+        param_names={**{m.NAME: [p.name for p in m.PARAMS] for m in set(system.modules)},
+                     "inner": [p.name for p in inner.PARAMS]},
         t=T[:filled], x=X[:filled],
         state_names=list(dyn.names) if dyn is not None else list(system.state_names),
         state_units=(list(system.state_units) + ["pu"] * (n_store - system.nx)),
@@ -264,13 +271,28 @@ def simulate(
         status=status,
         message=message,
         meta={"version": __version__, "t_end": float(t_end), "network": network,
+              "fidelity": list(system.fidelities),
               "controller_columns": _columns(system)},
     )
+    run.meta["overcurrent"] = overcurrent(run)
     if out is not None:
         run.save(out)
     if status != "complete":
         raise SimulationError(message + (f"; partial run saved to {out}" if out else ""), run=run)
     return run
+
+
+def overcurrent(run: Run) -> dict:
+    """{converter: {"peak_ratio", "t_s"}} for every converter whose current |i_conv| exceeded its
+    limit i_max (the ``i_ratio`` signal above 1)."""
+    if "i_ratio" not in run.signal_names or not len(run.t):
+        return {}
+    r = run.signals[:, run.signal_names.index("i_ratio"), :]
+    out = {}
+    for k in np.flatnonzero(np.max(r, axis=0) > 1.0):
+        j = int(np.argmax(r[:, k]))
+        out[run.case.converters.names[k]] = {"peak_ratio": float(r[j, k]), "t_s": float(run.t[j])}
+    return out
 
 
 def _dae_form(system: System):
@@ -298,4 +320,6 @@ def _columns(system: System) -> dict:
     for m in set(system.modules):
         cols = [n for n in dir(m) if n.startswith("C_")]
         out[m.NAME] = sorted(cols, key=lambda c: getattr(m, c))
+    out["inner"] = [f"I_{c[2:]}@{inner.ICOL0 + getattr(inner, c)}" for c in sorted(
+        (n for n in dir(inner) if n.startswith("I_")), key=lambda c: getattr(inner, c))]
     return out

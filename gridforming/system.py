@@ -29,13 +29,17 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import controllers as ctl
+from . import inner
 from .case import Case
+from .converter import conv_blocks, conv_rhs, conv_signal_extras, scratch
 from .errors import InputError
 from .network.algebraic import AlgebraicNetwork, NetworkState, net_adjoint_fast, net_currents
+from .results import SIGNAL_UNITS, SIGNALS
 from .solvers.dopri5 import dopri5_core, register_entry
 
 SysArrays = namedtuple(
-    "SysArrays", ["nc", "off", "codes", "grp_ptr", "grp_idx", "P", "scale", "active", "adj", "n_off"]
+    "SysArrays", ["nc", "off", "codes", "modes", "grp_ptr", "grp_idx", "P", "scale", "active", "adj",
+                  "n_off", "ns", "ooff", "vo", "To", "Toi", "dxo", "Jxx", "Jxi"]
 )
 Buf = namedtuple("Buf", ["v", "isys", "iconv", "w", "g", "h", "VB", "vs", "work", "tmp"])
 
@@ -80,15 +84,7 @@ def _ports(t, x, net, sa, buf):
 
 @nb.njit(cache=True, nogil=True, inline="always")
 def _controllers(x, dx, sa, buf):
-    for gi in range(len(sa.codes)):
-        idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
-        ctl.dispatch_rhs(sa.codes[gi], x, dx, idx, sa.off, buf.v, buf.iconv, buf.w, sa.P)
-    if sa.n_off > 0:
-        for k in range(sa.nc):
-            if sa.active[k] == 0.0:
-                o = sa.off[k]
-                dx[o] = 0.0
-                dx[o + 1] = 0.0
+    conv_rhs(x, dx, sa, buf.v, buf.iconv, buf.w)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -122,22 +118,13 @@ def rhs_kernel_adj(t, x, dx, args):
 @nb.njit(cache=True, nogil=True)
 def system_blocks(t, x, net, sa, buf, Fv, Fi, Fw, Gv, Gi):
     _ports(t, x, net, sa, buf)
-    for gi in range(len(sa.codes)):
-        idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
-        ctl.dispatch_jac(sa.codes[gi], x, idx, sa.off, buf.v, buf.iconv, buf.w, sa.P,
-                         Fv, Fi, Fw, Gv, Gi)
-    for k in range(sa.nc):
-        if sa.active[k] == 0.0:
-            Fv[k] = 0.0
-            Fi[k] = 0.0
-            Fw[k] = 0.0
-            Gv[k] = 0.0
-            Gi[k] = 0.0
+    conv_blocks(x, sa, buf.v, buf.iconv, buf.w, Fv, Fi, Fw, Gv, Gi)
 
 
 @nb.njit(cache=True, nogil=True)
-def port_signals(n, v, iconv, dx, off, H, out):
-    """Row n of the signals: |v|, angle, P, Q, d(arg v)/dt (rad/s), |i|, H per converter."""
+def port_signals(n, v, iconv, dx, off, H, extra, out):
+    """Row n of the signals: |v|, angle, P, Q, d(arg v)/dt (rad/s), |i|, H, then the inner
+    signals (|i_conv|, |i_conv| / i_max, saturation, |Z_v|) per converter."""
     for k in range(len(v)):
         vk = v[k]
         ik = iconv[k]
@@ -151,6 +138,8 @@ def port_signals(n, v, iconv, dx, off, H, out):
         out[n, 4, k] = (vk.real * dx[o + 1] - vk.imag * dx[o]) / r2 if r2 > 0 else 0.0
         out[n, 5, k] = abs(ik)
         out[n, 6, k] = H[k]
+        for q in range(extra.shape[0]):
+            out[n, 7 + q, k] = extra[q, k]
 
 
 @nb.njit(cache=True, nogil=True)
@@ -158,13 +147,12 @@ def system_signals(ts, X, net, sa, buf, dx, out):
     """Per saved time: |v|, angle, P, Q, f-deviation (rad/s), |i|, H (out[:, q, k])."""
     nt = len(ts)
     H = np.zeros(sa.nc)
+    extra = np.zeros((4, sa.nc))
     for n in range(nt):
         x = X[n]
         system_rhs(ts[n], x, dx, net, sa, buf)
-        for gi in range(len(sa.codes)):
-            idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
-            ctl.dispatch_energy(sa.codes[gi], idx, buf.v, buf.iconv, sa.P, H)
-        port_signals(n, buf.v, buf.iconv, dx, sa.off, H, out)
+        conv_signal_extras(x, sa, buf.v, buf.iconv, buf.w, H, extra)
+        port_signals(n, buf.v, buf.iconv, dx, sa.off, H, extra, out)
 
 
 def _real_block(c: complex) -> np.ndarray:
@@ -181,7 +169,8 @@ class System:
     """
 
     def __init__(self, case: Case, controller="ph-lvoc", params: dict | None = None,
-                 converter_params: dict | None = None, net_state: NetworkState | None = None):
+                 converter_params: dict | None = None, net_state: NetworkState | None = None,
+                 fidelity="ideal"):
         from .network.algebraic import initial_network_state
 
         if case.dispatch is None:
@@ -200,61 +189,108 @@ class System:
             for cname in controller:
                 case.converter_index(cname)
             assign = [controller.get(n, "ph-lvoc") for n in names]
+        if isinstance(fidelity, str):
+            fids = [fidelity] * nc
+        else:
+            for cname in fidelity:
+                case.converter_index(cname)
+            fids = [fidelity.get(n, "ideal") for n in names]
+        for k, f in enumerate(fids):
+            if f not in inner.FIDELITIES:
+                raise InputError(f'converter "{names[k]}": fidelity must be one of '
+                                 f'{list(inner.FIDELITIES)}, got {f!r}')
         mods = [ctl.get(a) for a in assign]
         # reject unknown parameter names loudly
         for pname in params:
+            if pname in inner.NAMES:
+                continue
             if not any(pname in {p.name for p in m.PARAMS} for m in set(mods)):
-                known = sorted({p.name for m in set(mods) for p in m.PARAMS})
+                known = sorted({p.name for m in set(mods) for p in m.PARAMS} | inner.NAMES)
                 raise InputError(f'unknown parameter "{pname}" for controller(s) '
                                  f'{sorted({m.NAME for m in mods})} (known: {", ".join(known)})')
         for cname, cp in converter_params.items():
             m = mods[names.index(cname)]
             for pname in cp:
-                if pname not in {p.name for p in m.PARAMS}:
+                if pname not in {p.name for p in m.PARAMS} and pname not in inner.NAMES:
+                    known = [p.name for p in m.PARAMS] + sorted(inner.NAMES)
                     raise InputError(f'converter "{cname}": unknown parameter "{pname}" for '
-                                     f'{m.NAME} (known: {", ".join(p.name for p in m.PARAMS)})')
+                                     f'{m.NAME} (known: {", ".join(known)})')
         scale = case.conv_scale()
         self.controller_names = assign
+        self.fidelities = fids
         self.modules = mods
-        width = max(m.NCOL for m in mods)
-        P = np.zeros((nc, width))
+        P = np.zeros((nc, inner.ICOL0 + inner.NI))
         adj = False
         disp = case.dispatch
-        # one setup call per (controller, override set): the converters without overrides share one
+        # one setup call per (controller, fidelity, override set)
         groups: dict = {}
         for k in range(nc):
-            key = (assign[k], names[k] if names[k] in converter_params else None)
+            key = (assign[k], fids[k], names[k] if names[k] in converter_params else None)
             groups.setdefault(key, []).append(k)
-        for (cname, override), ks in groups.items():
+        modes_all = np.zeros(nc, np.int64)
+        for (cname, fid, override), ks in groups.items():
             m = ctl.get(cname)
             idx = np.asarray(ks, dtype=np.int64)
             vals = {pn: pv for pn, pv in params.items() if pn in {p.name for p in m.PARAMS}}
+            ivals = {pn: pv for pn, pv in params.items() if pn in inner.NAMES}
             if override is not None:
-                vals.update(converter_params[override])
+                vals.update({pn: pv for pn, pv in converter_params[override].items()
+                             if pn in {p.name for p in m.PARAMS}})
+                ivals.update({pn: pv for pn, pv in converter_params[override].items()
+                              if pn in inner.NAMES})
+            if m.NCOL > inner.ICOL0:
+                raise RuntimeError(f"controller {m.NAME}: NCOL {m.NCOL} > inner.ICOL0")
+            mode = inner.mode_of(fid, m, inner.validated(inner.PARAMS, ivals, names[ks[0]])["limiter"])
             rows = m.setup(case, idx, vals, disp.s_conv[idx] * scale[idx], disp.v_conv[idx])
             P[idx, : rows.shape[1]] = rows
-            adj = adj or any(m.needs_adjoint(r) for r in rows[:1])
+            P[idx, inner.ICOL0:] = inner.setup(case, idx, ivals, mode, len(m.STATES), disp.v_conv[idx])
+            if mode == inner.M_LC_CUR and hasattr(m, "C_CF"):
+                P[idx, m.C_CF] = P[idx, inner.ICOL0 + inner.I_BF]  # [15]'s C_f is the filter's
+            modes_all[idx] = mode
+            needs = any(m.needs_adjoint(r) for r in rows[:1])
+            if needs and mode != inner.M_IDEAL:
+                raise InputError(f'converter "{names[ks[0]]}": the `network` gradient mode is available '
+                                 f"at the ideal fidelity without limiter only, got fidelity {fid!r}")
+            adj = adj or needs
         codes_all = np.array([ctl.CODES[a] for a in assign], dtype=np.int64)
-        codes = np.unique(codes_all)
-        grp_idx = np.concatenate([np.flatnonzero(codes_all == c) for c in codes]).astype(np.int64)
-        grp_ptr = np.concatenate([[0], np.cumsum([np.sum(codes_all == c) for c in codes])]).astype(
-            np.int64)
-        nstates = [len(m.STATES) for m in mods]
-        off = np.concatenate([[0], np.cumsum(nstates)[:-1]]).astype(np.int64)
-        self.nx = int(sum(nstates))
-        self.state_names = [f"{names[k]}.{s}" for k in range(nc) for s in mods[k].STATES]
-        self.state_units = [u for k in range(nc) for u in mods[k].STATE_UNITS]
-        self.sa = SysArrays(nc=np.int64(nc), off=off, codes=codes.astype(np.int64), grp_ptr=grp_ptr,
+        keys = codes_all * 16 + modes_all
+        ukeys = np.unique(keys)
+        grp_idx = np.concatenate([np.flatnonzero(keys == u) for u in ukeys]).astype(np.int64)
+        grp_ptr = np.concatenate([[0], np.cumsum([np.sum(keys == u) for u in ukeys])]).astype(np.int64)
+        layouts = [inner.state_names(int(modes_all[k]), mods[k]) for k in range(nc)]
+        ns = np.array([len(lay[0]) for lay in layouts], np.int64)
+        off = np.concatenate([[0], np.cumsum(ns)[:-1]]).astype(np.int64)
+        ooff = off + np.array([inner.outer_shift(int(md)) for md in modes_all], np.int64)
+        self.nx = int(ns.sum())
+        self.ns = ns
+        self.modes = modes_all
+        self.state_names = [f"{names[k]}.{s}" for k in range(nc) for s in layouts[k][0]]
+        self.state_units = [u for k in range(nc) for u in layouts[k][1]]
+        no_max = max([len(m.STATES) for m in mods] + [2])
+        self.sa = SysArrays(nc=np.int64(nc), off=off, codes=(ukeys // 16).astype(np.int64),
+                            modes=(ukeys % 16).astype(np.int64), grp_ptr=grp_ptr,
                             grp_idx=grp_idx, P=P, scale=scale.astype(float),
-                            active=np.ones(nc), adj=bool(adj), n_off=np.int64(0))
+                            active=np.ones(nc), adj=bool(adj), n_off=np.int64(0), ns=ns, ooff=ooff,
+                            **scratch(nc, self.nx, int(ns.max()) if nc else 2, no_max))
         self.net_state = net_state or initial_network_state(case)
         self.set_network(self.net_state)
-        x0 = np.zeros(self.nx)
-        x0[off] = disp.v_conv.real
-        x0[off + 1] = disp.v_conv.imag
-        self.x0 = x0
+        self.x0 = self.equilibrium_states(disp.v_conv, disp.s_conv * scale)
         self.stats = {"rhs": 0, "jac": 0}
         self.load_state = case.loads.s.astype(complex).copy()
+
+    def equilibrium_states(self, v: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """States at the port operating point (v_k, s_k = P + jQ in converter pu) of every converter:
+        the outer voltage at v (or v + Z_v i), the inner states at their steady state."""
+        x = np.zeros(self.nx)
+        sa = self.sa
+        for k in range(int(sa.nc)):
+            ik = np.conj(s[k] / v[k]) if v[k] != 0 else 0j
+            no = len(self.modules[k].STATES)
+            xo = np.zeros(no)
+            xo[0], xo[1] = v[k].real, v[k].imag
+            o = sa.off[k]
+            x[o:o + sa.ns[k]] = inner.initial_states(sa.P[k], complex(v[k]), complex(ik), no, xo)
+        return x
 
     # ------------------------------------------------------------------
     def set_network(self, state: NetworkState) -> None:
@@ -338,11 +374,7 @@ class System:
         # controller part with these ports
         dx = np.zeros(nx)
         w = np.zeros(len(v), complex)
-        for gi in range(len(sa.codes)):
-            idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
-            ctl.dispatch_rhs(sa.codes[gi], x, dx, idx, sa.off, v, iconv, w, sa.P)
-        o_off = sa.off[sa.active == 0]
-        dx[np.concatenate([o_off, o_off + 1])] = 0.0
+        conv_rhs(np.ascontiguousarray(x), dx, sa, v, iconv, w)
         G = self.net.Ybb @ VB + self.net.Ybs @ vs
         Gc = np.zeros(ny // 2, complex)
         on = a.pcc_b >= 0
@@ -375,23 +407,7 @@ class System:
         from their ``jac_extra`` kernels.  Fw, Gv, Gi: the adjoint blocks (2x2, ports).
         """
         Fv, Fi, Fw, Gv, Gi = self.blocks(t, x)
-        ns = np.array([len(m.STATES) for m in self.modules], np.int64)
-        nc, NS = len(ns), int(ns.max())
-        Jxx = np.zeros((nc, NS, NS))
-        Jxi = np.zeros((nc, NS, 2))
-        Jxx[:, :2, :2] = Fv
-        Jxi[:, :2, :] = Fi
-        if NS > 2:
-            v, i, _, _ = self.ports(t, x)
-            sa = self.sa
-            xx = np.ascontiguousarray(x, float)
-            for gi in range(len(sa.codes)):
-                idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
-                ctl.dispatch_jac_extra(sa.codes[gi], xx, idx, sa.off, v, i, sa.P, Jxx, Jxi)
-            off = sa.active == 0.0
-            Jxx[off] = 0.0
-            Jxi[off] = 0.0
-        return Jxx, Jxi, ns, (Fw, Gv, Gi)
+        return self.sa.Jxx.copy(), self.sa.Jxi.copy(), self.ns, (Fw, Gv, Gi)
 
     def jac_dae(self, t: float, x: np.ndarray) -> sp.csr_matrix:
         """Sparse dF/dz of the DAE at (t, x) (V_B consistent with x)."""
@@ -481,11 +497,11 @@ class System:
         return J
 
     # signals -----------------------------------------------------------
-    SIGNALS = ("v", "angle", "P", "Q", "f", "i", "H")
-    SIGNAL_UNITS = ("pu", "rad", "pu", "pu", "Hz", "pu", "pu")
+    SIGNALS = SIGNALS
+    SIGNAL_UNITS = SIGNAL_UNITS
 
     def signals(self, ts: np.ndarray, X: np.ndarray) -> np.ndarray:
-        """Signals (nt, 7, nc) in converter pu; ``f`` is the absolute frequency in Hz."""
+        """Signals (nt, len(SIGNALS), nc) in converter pu; ``f`` is the absolute frequency in Hz."""
         out = np.zeros((len(ts), len(self.SIGNALS), int(self.sa.nc)))
         dx = np.zeros(self.nx)
         if len(ts):

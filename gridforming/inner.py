@@ -1,0 +1,546 @@
+"""Converter fidelity: the inner layer between an outer loop and the network (MODEL.md 3).
+
+A converter is composed as in PowerSimulationsDynamics.jl: outer control (a registry
+controller: PH-LVOC, dVOC, [15]) -> inner control -> filter -> port.  The assembler sees only
+the port (v, i): v the voltage of the node behind the coupling impedance z_c (states 0, 1 of the
+converter) and i the current leaving it into z_c (converter pu).  Modes (column ``I_MODE``):
+
+``ideal`` (M_IDEAL)
+    The outer loop's voltage is the port voltage (the paper's assumption); no inner states.
+``ideal`` + virtual impedance (M_IDEAL_VI)
+    The port voltage follows v* = v_o - Z_v(|i|) i with a first-order lag ``tau_v`` (the
+    bandwidth of the inner voltage tracking), dv/dt = (v* - v) / tau_v; v_o is the outer loop's
+    voltage.  The lag removes the algebraic loop v <-> i the virtual impedance would close
+    through the algebraic network.  States: v (port), then the outer states.
+``lc`` (M_LC): LC filter with cascaded dq voltage and current PI loops (Pogaku, Prodanovic,
+    Green, "Modeling, analysis and testing of autonomous operation of an inverter-based
+    microgrid", IEEE Trans. Power Electron. 22(2), 2007, eqs. 8-14), in per unit on the
+    converter rating, time in s, frame rotating at w0:
+
+        v*    = v_o - Z_v(|i_o|) i_o                  (virtual impedance, if enabled)
+        u     = F i_o + j b_f v_c + kp_v (v* - v_c) + ki_v xi       (voltage PI, feed-forward F,
+                                                                     decoupling j b_f v_c)
+        i_L*  = sat(u) = u min(1, i_max / |u|)        (circular saturation, if enabled)
+        dxi/dt = (v* - v_c) + (i_L* - u) / kp_v       (back-calculation anti-windup, T_t = kp/ki)
+        e     = F_v v_c + j l_f i_L + kp_i (i_L* - i_L) + ki_i gamma   (current PI, decoupling
+                                                                        j l_f i_L, voltage
+                                                                        feed-forward F_v)
+        dgamma/dt = i_L* - i_L
+        (l_f / w0) di_L/dt = e - v_c - (r_f + j l_f) i_L              (filter inductor)
+        (b_f / w0) dv_c/dt = i_L - i_o - j b_f v_c                    (filter capacitor)
+
+    The bridge is averaged (e = its reference, no PWM delay, no DC link).  The port voltage is
+    v_c.  States: v_c, i_L, gamma, xi, then the outer states (the first two are v_o).
+``lc`` for [15] (M_LC_CUR): the auxiliary current loop of MODEL.md 3.3.  The capacitor voltage
+    *is* the oscillator state; the outer loop's right-hand side is the desired dv_c/dt and
+
+        i_L* = sat(i_o + j b_f v_c + (b_f / w0) (desired dv_c/dt))
+
+    is tracked by the same current PI (no voltage loop), by default with the capacitor-voltage
+    feed-forward F_v = 1: without it the integrator alone must produce the rotating bridge
+    voltage, and its lag (about dw / ki_i of the current, times w0 / b_f on dv_c/dt) slowed the
+    P step of paper-smib by ~20 %.  Nothing corrects v_c towards a reference here, so any
+    current-tracking error integrates into v_c.  States: the outer states (v_c, s_Q), then i_L,
+    gamma.
+
+Steady state of ``lc``: v_c = v* (voltage integral), i_L = i_L* = i_o + j b_f v_c (the
+capacitor current), e = v_c + (r_f + j l_f) i_L (the filter's drop), gamma =
+((1 - F_v) v_c + r_f i_L) / ki_i, xi = (1 - F) i_o / ki_v; so the port equilibrium equals
+the ``ideal`` one and only the bridge quantities (i_L, e) differ (:func:`steady_state`).
+
+Virtual impedance (Paquette, Divan, "Virtual impedance current limiting for inverters in
+microgrids with synchronous generators", IEEE Trans. Ind. Appl. 51(2), 2015): above the
+threshold i_th, Z_v = k_vi (|i| - i_th) (1 + j sigma_vi), sigma_vi = X_v / R_v.  The default
+k_vi makes |Z_v| limit a bolted fault at the converter's own port to i_max from |v*| = v_ref:
+k_vi = v_ref / (i_max (i_max - i_th) sqrt(1 + sigma_vi^2)).
+
+Defaults are Pogaku et al. 2007 (Table I: 10 kVA, 381 V, 50 Hz; L_f 1.35 mH, R_f 0.1 ohm,
+C_f 50 uF, K_pv 0.05, K_iv 390, F 0.75, K_pc 10.5, K_ic 16e3) converted to per unit on
+Z_b = 14.52 ohm: l_f = 0.0292, r_f = 0.0069, b_f = 0.228, kp_v = 0.726, ki_v = 5663 1/s,
+kp_i = 0.723, ki_i = 1102 1/s.  i_max = 1.2 pu (an assumption).
+
+Parameters sit in columns ``ICOL0 + I_*`` of each converter's parameter row (after the outer
+controller's columns), so sweeps never recompile.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from .controllers.base import Param, validated
+from .errors import InputError
+
+FIDELITIES = ("ideal", "lc")
+LIMITERS = ("none", "saturation", "virtual-impedance", "saturation+virtual-impedance")
+
+_ZB = 3 * 220.0**2 / 10e3  # Pogaku et al. 2007: 10 kVA, 220 V phase (rms)
+_W = 2 * np.pi * 50.0
+
+PARAMS = (
+    Param("l_f", "pu (converter rating)", round(_W * 1.35e-3 / _ZB, 5),
+          "filter inductor reactance at w0 (Pogaku 2007)", ">0"),
+    Param("r_f", "pu (converter rating)", round(0.1 / _ZB, 5), "filter inductor resistance", ">=0"),
+    Param("b_f", "pu (converter rating)", round(_W * 50e-6 * _ZB, 5),
+          "filter capacitor susceptance at w0 (Pogaku 2007)", ">0"),
+    Param("kp_v", "pu", round(0.05 * _ZB, 4), "voltage-loop proportional gain", ">=0"),
+    Param("ki_v", "1/s (pu)", round(390 * _ZB, 1), "voltage-loop integral gain", ">0"),
+    Param("kp_i", "pu", round(10.5 / _ZB, 4), "current-loop proportional gain", ">0"),
+    Param("ki_i", "1/s (pu)", round(16e3 / _ZB, 1), "current-loop integral gain", ">0"),
+    Param("ff_i", "-", 0.75, "output-current feed-forward F of the voltage loop", ">=0"),
+    Param("ff_v", "-", None, "capacitor-voltage feed-forward of the current loop (default: 0 as in "
+          "Pogaku 2007 for the cascaded loops, 1 for [15]'s auxiliary current loop)", ">=0"),
+    Param("i_max", "pu (converter rating)", 1.2, "converter current limit (bridge current for lc)",
+          ">0"),
+    Param("limiter", "-", "none", "current limiter", "|".join(LIMITERS)),
+    Param("i_th", "pu (converter rating)", 1.0, "virtual-impedance threshold current", ">=0"),
+    Param("sigma_vi", "-", 5.0, "virtual-impedance X/R ratio", ">=0"),
+    Param("k_vi", "pu impedance per pu current", None,
+          "virtual-impedance slope (default: limits a bolted port fault to i_max)", ">0"),
+    Param("tau_v", "s", 1e-3, "voltage-tracking lag of an ideal converter with virtual impedance",
+          ">0"),
+)
+NAMES = {p.name for p in PARAMS}
+
+ICOL0 = 16  # first inner column of a parameter row (every outer controller has NCOL <= ICOL0)
+(I_MODE, I_LF, I_RF, I_BF, I_KPV, I_KIV, I_KPI, I_KII, I_FFI, I_FFV, I_IMAX, I_SAT, I_VI, I_ITH,
+ I_XR, I_KVI, I_TAUV, I_NO, I_W0) = range(19)
+NI = 19
+M_IDEAL, M_IDEAL_VI, M_LC, M_LC_CUR = 0, 1, 2, 3
+N_INNER = {M_IDEAL: 0, M_IDEAL_VI: 2, M_LC: 8, M_LC_CUR: 4}
+INNER_NAMES = {M_IDEAL: (), M_IDEAL_VI: ("v_d", "v_q"),
+               M_LC: ("v_d", "v_q", "iL_d", "iL_q", "gi_d", "gi_q", "xv_d", "xv_q"),
+               M_LC_CUR: ("iL_d", "iL_q", "gi_d", "gi_q")}
+INNER_UNITS = {M_IDEAL: (), M_IDEAL_VI: ("pu", "pu"),
+               M_LC: ("pu", "pu", "pu", "pu", "pu s", "pu s", "pu s", "pu s"),
+               M_LC_CUR: ("pu", "pu", "pu s", "pu s")}
+
+
+def mode_of(fidelity: str, outer, limiter: str) -> int:
+    """The inner mode for a fidelity, an outer controller module and a limiter."""
+    vi = "virtual-impedance" in limiter
+    if fidelity == "ideal":
+        if "saturation" in limiter:
+            raise InputError(f'limiter "{limiter}" needs the lc fidelity (an ideal converter has no '
+                             'current reference to saturate); use "virtual-impedance"')
+        return M_IDEAL_VI if vi else M_IDEAL
+    if outer.NAME == "ph15":
+        if vi:
+            raise InputError('the [15] controller at the lc fidelity sets the capacitor dv/dt '
+                             'directly (no voltage reference for a virtual impedance); use '
+                             'limiter="saturation"')
+        return M_LC_CUR
+    return M_LC
+
+
+def state_names(mode: int, outer) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """Names and units of a converter's states in the composite layout."""
+    on, ou = tuple(outer.STATES), tuple(outer.STATE_UNITS)
+    if mode == M_IDEAL:
+        return on, ou
+    if mode == M_LC_CUR:
+        return on + INNER_NAMES[mode], ou + INNER_UNITS[mode]
+    ref = ("vo_d", "vo_q") + on[2:]
+    return INNER_NAMES[mode] + ref, INNER_UNITS[mode] + ou
+
+
+def outer_shift(mode: int) -> int:
+    """Position of the outer states within the converter's states."""
+    return 0 if mode in (M_IDEAL, M_LC_CUR) else N_INNER[mode]
+
+
+def setup(case, idx: np.ndarray, values: dict, mode: int, n_outer: int, v: np.ndarray) -> np.ndarray:
+    """Inner parameter columns (NI) of converters ``idx`` (validated)."""
+    vals = validated(PARAMS, values, case.converters.names[idx[0]])
+    rows = np.zeros((len(idx), NI))
+    rows[:, I_MODE] = mode
+    for name, col in (("l_f", I_LF), ("r_f", I_RF), ("b_f", I_BF), ("kp_v", I_KPV), ("ki_v", I_KIV),
+                      ("kp_i", I_KPI), ("ki_i", I_KII), ("ff_i", I_FFI),
+                      ("i_max", I_IMAX), ("i_th", I_ITH), ("sigma_vi", I_XR), ("tau_v", I_TAUV)):
+        rows[:, col] = vals[name]
+    rows[:, I_FFV] = (1.0 if mode == M_LC_CUR else 0.0) if vals["ff_v"] is None else vals["ff_v"]
+    lim = vals["limiter"]
+    rows[:, I_SAT] = 1.0 if "saturation" in lim else 0.0
+    rows[:, I_VI] = 1.0 if "virtual-impedance" in lim else 0.0
+    name = case.converters.names[idx[0]]
+    if rows[0, I_VI] and vals["i_th"] >= vals["i_max"]:
+        raise InputError(f'converter "{name}": i_th must be < i_max for the virtual-impedance limiter, '
+                         f'got i_th = {vals["i_th"]}, i_max = {vals["i_max"]}')
+    if mode == M_LC and vals["kp_v"] == 0 and rows[0, I_SAT]:
+        raise InputError(f'converter "{name}": kp_v must be > 0 with the saturation limiter (the '
+                         "anti-windup gain is 1/kp_v), got 0")
+    if vals["k_vi"] is None:
+        rows[:, I_KVI] = np.abs(v) / (vals["i_max"] * max(vals["i_max"] - vals["i_th"], 1e-12)
+                                      * np.sqrt(1 + vals["sigma_vi"] ** 2))
+    else:
+        rows[:, I_KVI] = vals["k_vi"]
+    rows[:, I_NO] = n_outer
+    rows[:, I_W0] = case.w0
+    return rows
+
+
+def steady_state(row: np.ndarray, v: complex, i: complex) -> dict:
+    """Inner states and bridge quantities at an equilibrium with port (v, i) (converter pu).
+
+    v_o is the outer voltage giving v_c = v: v_o = v + Z_v(|i|) i.  Closed forms of the module
+    docstring (MODEL.md 3, ``lc``)."""
+    r = row[ICOL0:]
+    mode = int(r[I_MODE])
+    zv = _zv_py(r, i)
+    out = {"v_o": v + zv * i, "i_L": i, "e": v, "gamma": 0j, "xi": 0j}
+    if mode in (M_LC, M_LC_CUR):
+        iL = i + 1j * r[I_BF] * v
+        e = v + (r[I_RF] + 1j * r[I_LF]) * iL
+        out.update(i_L=iL, e=e, gamma=((1 - r[I_FFV]) * v + r[I_RF] * iL) / r[I_KII],
+                   xi=(1 - r[I_FFI]) * i / r[I_KIV])
+        if mode == M_LC_CUR:
+            out["v_o"] = v
+    return out
+
+
+def _zv_py(r, i: complex) -> complex:
+    if not r[I_VI]:
+        return 0j
+    a = abs(i)
+    return r[I_KVI] * max(a - r[I_ITH], 0.0) * (1 + 1j * r[I_XR])
+
+
+def initial_states(row: np.ndarray, v: complex, i: complex, n_outer: int, x_outer: np.ndarray) -> np.ndarray:
+    """The full state vector of one converter at the equilibrium (v, i), given the outer states."""
+    r = row[ICOL0:]
+    mode = int(r[I_MODE])
+    ss = steady_state(row, v, i)
+    xo = np.array(x_outer, float)
+    if mode == M_IDEAL:
+        return xo
+    if mode == M_LC_CUR:
+        xo[0], xo[1] = v.real, v.imag
+        return np.concatenate([xo, [ss["i_L"].real, ss["i_L"].imag, ss["gamma"].real,
+                                    ss["gamma"].imag]])
+    xo[0], xo[1] = ss["v_o"].real, ss["v_o"].imag
+    if mode == M_IDEAL_VI:
+        return np.concatenate([[v.real, v.imag], xo])
+    return np.concatenate([[v.real, v.imag, ss["i_L"].real, ss["i_L"].imag, ss["gamma"].real,
+                            ss["gamma"].imag, ss["xi"].real, ss["xi"].imag], xo])
+
+
+# ---------------------------------------------------------------------------
+# compiled kernels (called by gridforming.converter for the converters of a group)
+# ---------------------------------------------------------------------------
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _zv(r0, P, kk, ix, iy):
+    """Virtual impedance Z_v (real, imag) at the current (ix, iy) and its magnitude factor."""
+    if P[kk, r0 + I_VI] == 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    a = np.sqrt(ix * ix + iy * iy)
+    d = a - P[kk, r0 + I_ITH]
+    if d <= 0.0:
+        return 0.0, 0.0, a, 0.0
+    k = P[kk, r0 + I_KVI]
+    return k * d, k * d * P[kk, r0 + I_XR], a, k
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _sat(P, kk, ux, uy):
+    """Circular saturation of (ux, uy) at i_max (if enabled): (sx, sy, scale)."""
+    if P[kk, ICOL0 + I_SAT] == 0.0:
+        return ux, uy, 1.0
+    imax = P[kk, ICOL0 + I_IMAX]
+    a = np.sqrt(ux * ux + uy * uy)
+    if a <= imax:
+        return ux, uy, 1.0
+    s = imax / a
+    return ux * s, uy * s, s
+
+
+@nb.njit(cache=True, nogil=True)
+def fill_outer_voltage(x, idx, off, ooff, vo):
+    """vo[k] = the outer loop's voltage (its first two states)."""
+    for n in range(len(idx)):
+        kk = idx[n]
+        o = ooff[kk]
+        vo[kk] = x[o] + 1j * x[o + 1]
+
+
+@nb.njit(cache=True, nogil=True)
+def rhs(mode, x, dx, idx, off, P, v, i):
+    """Inner/filter rows after the outer rows were written (see the module docstring)."""
+    r0 = ICOL0
+    for n in range(len(idx)):
+        kk = idx[n]
+        o = off[kk]
+        ix = i[kk].real
+        iy = i[kk].imag
+        vcx = v[kk].real
+        vcy = v[kk].imag
+        if mode == M_IDEAL_VI:
+            zr, zx, _, _ = _zv(r0, P, kk, ix, iy)
+            tau = P[kk, r0 + I_TAUV]
+            sx = x[o + 2] - (zr * ix - zx * iy)
+            sy = x[o + 3] - (zr * iy + zx * ix)
+            dx[o] = (sx - vcx) / tau
+            dx[o + 1] = (sy - vcy) / tau
+            continue
+        lf = P[kk, r0 + I_LF]
+        rf = P[kk, r0 + I_RF]
+        bf = P[kk, r0 + I_BF]
+        w0 = P[kk, r0 + I_W0]
+        kpi = P[kk, r0 + I_KPI]
+        kii = P[kk, r0 + I_KII]
+        ffv = P[kk, r0 + I_FFV]
+        if mode == M_LC:
+            pl = o + 2
+            zr, zx, _, _ = _zv(r0, P, kk, ix, iy)
+            sx = x[o + 8] - (zr * ix - zx * iy)
+            sy = x[o + 9] - (zr * iy + zx * ix)
+            evx = sx - vcx
+            evy = sy - vcy
+            kpv = P[kk, r0 + I_KPV]
+            kiv = P[kk, r0 + I_KIV]
+            ff = P[kk, r0 + I_FFI]
+            ux = ff * ix - bf * vcy + kpv * evx + kiv * x[o + 6]
+            uy = ff * iy + bf * vcx + kpv * evy + kiv * x[o + 7]
+            isx, isy, _ = _sat(P, kk, ux, uy)
+            if kpv > 0.0:
+                dx[o + 6] = evx + (isx - ux) / kpv
+                dx[o + 7] = evy + (isy - uy) / kpv
+            else:
+                dx[o + 6] = evx
+                dx[o + 7] = evy
+        else:  # M_LC_CUR: dx[o], dx[o+1] hold the desired dv_c/dt from the outer loop
+            pl = o + int(P[kk, r0 + I_NO])
+            c = bf / w0
+            ux = ix - bf * vcy + c * dx[o]
+            uy = iy + bf * vcx + c * dx[o + 1]
+            isx, isy, _ = _sat(P, kk, ux, uy)
+        ilx = x[pl]
+        ily = x[pl + 1]
+        # current loop and filter
+        dx[pl + 2] = isx - ilx
+        dx[pl + 3] = isy - ily
+        a = w0 / lf
+        dx[pl] = a * ((ffv - 1.0) * vcx + kpi * (isx - ilx) + kii * x[pl + 2] - rf * ilx)
+        dx[pl + 1] = a * ((ffv - 1.0) * vcy + kpi * (isy - ily) + kii * x[pl + 3] - rf * ily)
+        b = w0 / bf
+        dx[o] = b * (ilx - ix) + w0 * vcy
+        dx[o + 1] = b * (ily - iy) - w0 * vcx
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _sat_jac(P, kk, ux, uy):
+    """d sat(u) / du (2x2 as four numbers)."""
+    if P[kk, ICOL0 + I_SAT] == 0.0:
+        return 1.0, 0.0, 0.0, 1.0
+    imax = P[kk, ICOL0 + I_IMAX]
+    a = np.sqrt(ux * ux + uy * uy)
+    if a <= imax:
+        return 1.0, 0.0, 0.0, 1.0
+    s = imax / a
+    nx = ux / a
+    ny = uy / a
+    return s * (1 - nx * nx), -s * nx * ny, -s * nx * ny, s * (1 - ny * ny)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _zv_jac(r0, P, kk, ix, iy):
+    """d (Z_v(|i|) i) / di (2x2)."""
+    zr, zx, a, k = _zv(r0, P, kk, ix, iy)
+    if k == 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    s = P[kk, r0 + I_XR]
+    nx = ix / a
+    ny = iy / a
+    # (1 + j s) * [ (zr) I + k i ihat^T ] with zr = k (|i| - i_th)
+    m00 = zr + k * ix * nx
+    m01 = k * ix * ny
+    m10 = k * iy * nx
+    m11 = zr + k * iy * ny
+    return m00 - s * m10, m01 - s * m11, m10 + s * m00, m11 + s * m01
+
+
+@nb.njit(cache=True, nogil=True)
+def jac(mode, x, dxo, idx, off, P, v, i, To, Toi, Jxx, Jxi):
+    """Full converter blocks from the outer blocks To (dF_o/dx_o), Toi (dF_o/di).
+
+    Jxx[k] is d(rows)/d(own states) at fixed port current, Jxi[k] d(rows)/di (converter pu).
+    Jxx, Jxi are zero on entry for these converters.  ``dxo``: the outer rows' values (the
+    desired dv_c/dt of M_LC_CUR).
+    """
+    r0 = ICOL0
+    for n in range(len(idx)):
+        kk = idx[n]
+        no = int(P[kk, r0 + I_NO])
+        sh = 0 if mode == M_LC_CUR else (2 if mode == M_IDEAL_VI else 8)
+        # outer rows (their v input is their own first two states)
+        for p in range(no):
+            if mode == M_LC_CUR and p < 2:
+                continue
+            for q in range(no):
+                Jxx[kk, sh + p, sh + q] = To[kk, p, q]
+            Jxi[kk, sh + p, 0] = Toi[kk, p, 0]
+            Jxi[kk, sh + p, 1] = Toi[kk, p, 1]
+        ix = i[kk].real
+        iy = i[kk].imag
+        z00, z01, z10, z11 = _zv_jac(r0, P, kk, ix, iy)
+        if mode == M_IDEAL_VI:
+            it = 1.0 / P[kk, r0 + I_TAUV]
+            Jxx[kk, 0, 0] = -it
+            Jxx[kk, 1, 1] = -it
+            Jxx[kk, 0, 2] = it
+            Jxx[kk, 1, 3] = it
+            Jxi[kk, 0, 0] = -it * z00
+            Jxi[kk, 0, 1] = -it * z01
+            Jxi[kk, 1, 0] = -it * z10
+            Jxi[kk, 1, 1] = -it * z11
+            continue
+        vcx = v[kk].real
+        vcy = v[kk].imag
+        lf = P[kk, r0 + I_LF]
+        rf = P[kk, r0 + I_RF]
+        bf = P[kk, r0 + I_BF]
+        w0 = P[kk, r0 + I_W0]
+        kpi = P[kk, r0 + I_KPI]
+        kii = P[kk, r0 + I_KII]
+        ffv = P[kk, r0 + I_FFV]
+        nsx = Jxx.shape[1]
+        # du/d(own states) in Du (2 x ns) and du/di in Dui (2 x 2)
+        Du = np.zeros((2, nsx))
+        Dui = np.zeros((2, 2))
+        if mode == M_LC:
+            pl = 2
+            kpv = P[kk, r0 + I_KPV]
+            kiv = P[kk, r0 + I_KIV]
+            ff = P[kk, r0 + I_FFI]
+            zr, zx, _, _ = _zv(r0, P, kk, ix, iy)
+            sx = x[off[kk] + 8] - (zr * ix - zx * iy)
+            sy = x[off[kk] + 9] - (zr * iy + zx * ix)
+            ux = ff * ix - bf * vcy + kpv * (sx - vcx) + kiv * x[off[kk] + 6]
+            uy = ff * iy + bf * vcx + kpv * (sy - vcy) + kiv * x[off[kk] + 7]
+            # u = F i + j bf vc + kpv (vo - Zv i - vc) + kiv xi
+            Du[0, 0] = -kpv
+            Du[0, 1] = -bf
+            Du[1, 0] = bf
+            Du[1, 1] = -kpv
+            Du[0, 6] = kiv
+            Du[1, 7] = kiv
+            Du[0, 8] = kpv
+            Du[1, 9] = kpv
+            Dui[0, 0] = ff - kpv * z00
+            Dui[0, 1] = -kpv * z01
+            Dui[1, 0] = -kpv * z10
+            Dui[1, 1] = ff - kpv * z11
+            s00, s01, s10, s11 = _sat_jac(P, kk, ux, uy)
+            # xi rows: e_v + (S - I) u / kpv ; e_v = vo - Zv i - vc
+            c00 = (s00 - 1.0) / kpv if kpv > 0 else 0.0
+            c01 = s01 / kpv if kpv > 0 else 0.0
+            c10 = s10 / kpv if kpv > 0 else 0.0
+            c11 = (s11 - 1.0) / kpv if kpv > 0 else 0.0
+            for q in range(nsx):
+                Jxx[kk, 6, q] = c00 * Du[0, q] + c01 * Du[1, q]
+                Jxx[kk, 7, q] = c10 * Du[0, q] + c11 * Du[1, q]
+            Jxx[kk, 6, 0] -= 1.0
+            Jxx[kk, 7, 1] -= 1.0
+            Jxx[kk, 6, 8] += 1.0
+            Jxx[kk, 7, 9] += 1.0
+            for q in range(2):
+                Jxi[kk, 6, q] = c00 * Dui[0, q] + c01 * Dui[1, q]
+                Jxi[kk, 7, q] = c10 * Dui[0, q] + c11 * Dui[1, q]
+            Jxi[kk, 6, 0] -= z00
+            Jxi[kk, 6, 1] -= z01
+            Jxi[kk, 7, 0] -= z10
+            Jxi[kk, 7, 1] -= z11
+        else:
+            pl = no
+            c = bf / w0
+            # desired dv/dt = outer rows 0, 1: f(x_o, i); u = i + j bf vc + c f
+            for q in range(no):
+                Du[0, q] = c * To[kk, 0, q]
+                Du[1, q] = c * To[kk, 1, q]
+            Du[0, 1] -= bf
+            Du[1, 0] += bf
+            Dui[0, 0] = 1.0 + c * Toi[kk, 0, 0]
+            Dui[0, 1] = c * Toi[kk, 0, 1]
+            Dui[1, 0] = c * Toi[kk, 1, 0]
+            Dui[1, 1] = 1.0 + c * Toi[kk, 1, 1]
+            fx = dxo[off[kk]]
+            fy = dxo[off[kk] + 1]
+            ux = ix - bf * vcy + c * fx
+            uy = iy + bf * vcx + c * fy
+            s00, s01, s10, s11 = _sat_jac(P, kk, ux, uy)
+        # di*/d. = S du/d.
+        Ds = np.zeros((2, nsx))
+        Dsi = np.zeros((2, 2))
+        for q in range(nsx):
+            Ds[0, q] = s00 * Du[0, q] + s01 * Du[1, q]
+            Ds[1, q] = s10 * Du[0, q] + s11 * Du[1, q]
+        for q in range(2):
+            Dsi[0, q] = s00 * Dui[0, q] + s01 * Dui[1, q]
+            Dsi[1, q] = s10 * Dui[0, q] + s11 * Dui[1, q]
+        a = w0 / lf
+        for p in range(2):
+            for q in range(nsx):
+                Jxx[kk, pl + 2 + p, q] = Ds[p, q]
+                Jxx[kk, pl + p, q] = a * kpi * Ds[p, q]
+            for q in range(2):
+                Jxi[kk, pl + 2 + p, q] = Dsi[p, q]
+                Jxi[kk, pl + p, q] = a * kpi * Dsi[p, q]
+            Jxx[kk, pl + 2 + p, pl + p] -= 1.0
+            Jxx[kk, pl + p, pl + p] -= a * (kpi + rf)
+            Jxx[kk, pl + p, pl + 2 + p] += a * kii
+            Jxx[kk, pl + p, p] += a * (ffv - 1.0)
+        # capacitor rows: (w0/bf)(iL - i) - j w0 vc
+        b = w0 / bf
+        for q in range(nsx):
+            Jxx[kk, 0, q] = 0.0
+            Jxx[kk, 1, q] = 0.0
+        Jxx[kk, 0, pl] = b
+        Jxx[kk, 1, pl + 1] = b
+        Jxx[kk, 0, 1] = w0
+        Jxx[kk, 1, 0] = -w0
+        Jxi[kk, 0, 0] = -b
+        Jxi[kk, 0, 1] = 0.0
+        Jxi[kk, 1, 0] = 0.0
+        Jxi[kk, 1, 1] = -b
+
+
+@nb.njit(cache=True, nogil=True)
+def signals(x, off, P, v, i, dxo, out_row):
+    """Bridge current |i_conv|, |i_conv| / i_max, saturation activity 1 - i_max/|u| (0 when
+    inactive) and |Z_v| per converter into out_row[0..3, k].  ``dxo``: the outer rows'
+    derivative (needed for M_LC_CUR's reference)."""
+    r0 = ICOL0
+    for kk in range(len(off)):
+        o = off[kk]
+        mode = P[kk, r0 + I_MODE]
+        ix = i[kk].real
+        iy = i[kk].imag
+        zr, zx, _, _ = _zv(r0, P, kk, ix, iy)
+        ic = np.sqrt(ix * ix + iy * iy)
+        sat = 0.0
+        if mode == M_LC or mode == M_LC_CUR:
+            bf = P[kk, r0 + I_BF]
+            vcx = v[kk].real
+            vcy = v[kk].imag
+            if mode == M_LC:
+                pl = o + 2
+                sx = x[o + 8] - (zr * ix - zx * iy)
+                sy = x[o + 9] - (zr * iy + zx * ix)
+                kpv = P[kk, r0 + I_KPV]
+                kiv = P[kk, r0 + I_KIV]
+                ff = P[kk, r0 + I_FFI]
+                ux = ff * ix - bf * vcy + kpv * (sx - vcx) + kiv * x[o + 6]
+                uy = ff * iy + bf * vcx + kpv * (sy - vcy) + kiv * x[o + 7]
+            else:
+                pl = o + int(P[kk, r0 + I_NO])
+                c = bf / P[kk, r0 + I_W0]
+                ux = ix - bf * vcy + c * dxo[o]
+                uy = iy + bf * vcx + c * dxo[o + 1]
+            ic = np.sqrt(x[pl] ** 2 + x[pl + 1] ** 2)
+            _, _, s = _sat(P, kk, ux, uy)
+            sat = 1.0 - s
+        out_row[0, kk] = ic
+        out_row[1, kk] = ic / P[kk, r0 + I_IMAX]
+        out_row[2, kk] = sat
+        out_row[3, kk] = np.sqrt(zr * zr + zx * zx)
