@@ -77,6 +77,9 @@ def simulate(
     events : :mod:`gridforming.events` records with 0 <= t <= t_end.
     solver, rtol, atol, solver_options : see :mod:`gridforming.solvers`;
         tolerances are recorded with the run (defaults 1e-6 / 1e-8).
+    x0 : initial controller states (default: the dispatch equilibrium); with
+        ``network="dynamic"`` also the full state [controllers, network] (its
+        algebraic components are re-solved).
     dt_out : output sampling (s); default 1 ms, coarser for very large systems
         so that at most 2e7 state values are kept.
     progress : tqdm bar (None: shown when the run lasts more than 2 s).
@@ -117,8 +120,6 @@ def simulate(
     prim.sort(key=lambda e: e.t)
     ev_times = sorted({e.t for e in prim if e.t <= t_end})
     x = system.x0.copy() if x0 is None else np.asarray(x0, float).copy()
-    if x.shape != (system.nx,):
-        raise InputError(f"x0 must have {system.nx} entries, got shape {x.shape}")
     if network not in ("algebraic", "dynamic"):
         raise InputError(f'network must be "algebraic" or "dynamic", got {network!r}')
     if slv.name == "rodas4" and system.sa.adj:
@@ -132,7 +133,15 @@ def simulate(
         from .dynamic import DynamicForm
 
         dyn = DynamicForm(system)
-        x = dyn.initial_state(x)  # the run's state: controllers + network
+        if x.shape == (dyn.n,):
+            x = dyn.consistent(0.0, x)  # a full state given: only its algebraic part is re-solved
+        elif x.shape == (system.nx,):
+            x = dyn.initial_state(x)  # the run's state: controllers + network at steady state
+        else:
+            raise InputError(f"x0 must have {system.nx} (controller) or {dyn.n} (controller + "
+                             f"network) entries, got shape {x.shape}")
+    elif x.shape != (system.nx,):
+        raise InputError(f"x0 must have {system.nx} entries, got shape {x.shape}")
     n_store = len(x)
     grid = _output_grid(float(t_end), dt_out, n_store, ev_times)
     T = np.zeros(len(grid))

@@ -107,19 +107,28 @@ class Linearization:
         return self.phase_dirs.sum(axis=1)
 
 
-def _phase_dirs(state_names: list[str], converters: list[str], x: np.ndarray) -> np.ndarray:
-    """(nx, nc): rotation of every ``<conv>.<q>_d``/``<conv>.<q>_q`` pair of converter k."""
-    G = np.zeros((len(x), len(converters)))
+def _phase_dirs(state_names: list[str], converters: list[str], x: np.ndarray,
+                network: bool = False) -> np.ndarray:
+    """(nx, nc): rotation of every ``<conv>.<q>_d``/``<conv>.<q>_q`` pair of converter k; with
+    ``network`` one more column rotating every other ``_d``/``_q`` pair (the dynamic network's
+    currents and voltages, which rotate with the common frame too)."""
+    G = np.zeros((len(x), len(converters) + int(network)))
     index = {n: i for i, n in enumerate(state_names)}
-    for k, cname in enumerate(converters):
-        pre = f"{cname}."
-        for i, name in enumerate(state_names):
-            if name.startswith(pre) and name.endswith("_d"):
-                j = index.get(name[:-2] + "_q")
-                if j is not None:
-                    # d/dtheta of e^{j theta} (x_d + j x_q) at 0 = j (x_d + j x_q) = -x_q + j x_d
-                    G[i, k] = -x[j]
-                    G[j, k] = x[i]
+    pres = [f"{c}." for c in converters]
+    for i, name in enumerate(state_names):
+        if not name.endswith("_d"):
+            continue
+        j = index.get(name[:-2] + "_q")
+        if j is None:
+            continue
+        k = next((k for k, p in enumerate(pres) if name.startswith(p)), None)
+        if k is None:
+            if not network:
+                continue
+            k = len(converters)
+        # d/dtheta of e^{j theta} (x_d + j x_q) at 0 = j (x_d + j x_q) = -x_q + j x_d
+        G[i, k] = -x[j]
+        G[j, k] = x[i]
     return G
 
 
@@ -158,8 +167,10 @@ def linearize(system, x: np.ndarray | None = None, t: float = 0.0, form: str = "
     equilibrium is linearized all the same, with a warning
     (:attr:`Linearization.residual`).
     """
-    if form not in ("auto", "ode", "dae"):
-        raise InputError(f'form must be "auto", "ode" or "dae", got {form!r}')
+    if form not in ("auto", "ode", "dae", "dynamic"):
+        raise InputError(f'form must be "auto", "ode", "dae" or "dynamic", got {form!r}')
+    if form == "dynamic":
+        return _linearize_dynamic(system, x, float(t))
     x = system.x0.copy() if x is None else np.asarray(x, float).copy()
     if x.shape != (system.nx,):
         raise InputError(f"x must have {system.nx} entries, got shape {x.shape}")
@@ -180,6 +191,41 @@ def linearize(system, x: np.ndarray | None = None, t: float = 0.0, form: str = "
     return Linearization(A=A, state_names=list(system.state_names),
                          state_units=list(system.state_units), x=x, t=t, form=form,
                          residual=residual, phase_dirs=_phase_dirs(system.state_names, convs, x),
+                         converters=convs, controllers=list(system.controller_names))
+
+
+def _linearize_dynamic(system, z, t: float) -> Linearization:
+    """A of the dynamic-network DAE (:class:`~gridforming.dynamic.DynamicForm`): the mass-1
+    components (controller states, inductor currents, charged node voltages) are the states,
+    the mass-0 ones (resistive elements, uncharged nodes) are eliminated."""
+    from .dynamic import DynamicForm
+
+    dyn = DynamicForm(system)
+    if z is None:
+        z = dyn.initial_state(system.x0, t)
+    z = np.asarray(z, float).copy()
+    if z.shape == (system.nx,):
+        z = dyn.initial_state(z, t)
+    if z.shape != (dyn.n,):
+        raise InputError(f"x must have {system.nx} (controller) or {dyn.n} (controller + network) "
+                         f"entries, got shape {z.shape}")
+    d = np.flatnonzero(dyn.mass_diag != 0.0)
+    a = np.flatnonzero(dyn.mass_diag == 0.0)
+    perm = np.concatenate([d, a])
+    J = dyn.jacobian(t, z).tocsr()[perm][:, perm]
+    A = eliminate_algebraic(J, len(d))
+    f = dyn.residual(t, z)
+    residual = float(np.max(np.abs(f))) if len(f) else 0.0
+    scale = max(1.0, float(np.max(np.abs(A))) if A.size else 1.0) * max(1.0, float(np.max(np.abs(z))))
+    if residual > 1e-8 * scale:
+        warnings.warn(f"linearizing at a point that is not an equilibrium: max |F(t, z)| = "
+                      f"{residual:.3g}", RuntimeWarning, stacklevel=3)
+    names = [dyn.names[i] for i in d]
+    units = (list(system.state_units) + ["pu"] * (dyn.n - system.nx))
+    convs = list(system.case.converters.names)
+    return Linearization(A=A, state_names=names, state_units=[units[i] for i in d], x=z[d], t=t,
+                         form="dynamic", residual=residual,
+                         phase_dirs=_phase_dirs(names, convs, z[d], network=True),
                          converters=convs, controllers=list(system.controller_names))
 
 

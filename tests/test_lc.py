@@ -191,3 +191,28 @@ def test_per_converter_fidelity(mv):
     assert f"{names[0]}.iL_d" in s.state_names and f"{names[1]}.iL_d" not in s.state_names
     with pytest.raises(InputError, match='unknown converter|converter "nope"'):
         gf.System(mv, "dvoc", fidelity={"nope": "lc"})
+
+
+@pytest.mark.parametrize("case_name", ["paper-smib", "cigre-mv-der"])
+@pytest.mark.parametrize("ctrl", CONTROLLERS)
+@pytest.mark.parametrize("fid", ["ideal", "lc"])
+def test_matrix_runs_on_both_networks(case_name, ctrl, fid):
+    """Every controller at both fidelities on both network forms: the same equilibrium (1e-6 pu)
+    and a P set-point step that both forms follow alike over 0.3 s.
+
+    (paper-smib's lossless tie line as an RL state makes a 50 Hz line mode unstable for all but
+    [15] at lc (+10.3 1/s for PH-LVOC): over 0.3 s after a 1 % step the two forms still agree to
+    a few 1e-3 pu, the growth shows later.)"""
+    case = gf.load_case(case_name)
+    k = case.n_conv - 1
+    p0 = case.dispatch.s_conv[k].real * case.s_base_mva
+    step = [ev.SetPoint(t=0.05, converter=case.converters.names[k], p_mw=1.01 * p0)]
+    runs = {}
+    for network in ("algebraic", "dynamic"):
+        runs[network] = gf.simulate(case, ctrl, fidelity=fid, network=network, solver="rodas4",
+                                    t_end=0.3, rtol=1e-7, atol=1e-9, events=step, dt_out=1e-3)
+    a, d = runs["algebraic"], runs["dynamic"]
+    assert a.status == d.status == "complete"
+    for name in ("v", "P", "Q"):
+        assert np.max(np.abs(a.signal(name)[0] - d.signal(name)[0])) < 1e-6
+    assert np.max(np.abs(a.signal("P")[-1] - d.signal("P")[-1])) < 5e-3
