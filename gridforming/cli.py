@@ -76,7 +76,7 @@ def cmd_run(args) -> int:
     run = simulate(case, args.controller, glob, converter_params=per, t_end=args.t_end,
                    events=events, solver=args.solver, rtol=args.rtol, atol=args.atol,
                    dt_out=args.dt_out, out=args.out, run_id=args.run_id,
-                   progress=not args.quiet, network=args.network)
+                   progress=not args.quiet, network=args.network, fidelity=args.fidelity)
     print(run.summary())
     print(f"saved run {run.run_id} to {args.out}")
     if args.plot_dir:
@@ -119,6 +119,7 @@ def cmd_demo(args) -> int:
                      "v_end": min(x["v_end"] for x in r), "P_end": sum(x["P_end"] for x in r),
                      "Q_end": sum(x["Q_end"] for x in r), "f_end_Hz": r[0]["f_end_Hz"],
                      "v_min": min(x["v_min"] for x in r), "i_max": max(x["i_max"] for x in r),
+                     "i_conv_max": max(x["i_conv_max"] for x in r),
                      "df_max_Hz": max(x["df_max_Hz"] for x in r), "wall_s": run.wall_time_s})
     print()
     _print_table(rows)
@@ -150,7 +151,7 @@ def cmd_plot(args) -> int:
     return EXIT_OK
 
 
-STUDIES = {"paper-smib": "paper_smib.py"}
+STUDIES = {"paper-smib": "paper_smib.py", "ph15-smib": "ph15_smib.py"}
 
 
 def cmd_study(args) -> int:
@@ -203,6 +204,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--dt-out", type=float, default=None, help="output sampling in s (default 1 ms)")
     r.add_argument("--network", choices=("algebraic", "dynamic"), default="algebraic",
                    help="network model (dynamic: RL lines and bus capacitances; needs --solver rodas4)")
+    r.add_argument("--fidelity", choices=("ideal", "lc"), default="ideal",
+                   help="converter model: ideal (the outer loop's voltage behind z_c) or lc (LC filter, "
+                        "cascaded PI loops; stiff: use --solver rodas4); inner parameters such as "
+                        "limiter=saturation+virtual-impedance or i_max=1.2 go in --param")
     r.add_argument("--plot-dir", default=None, help="also write PNG figures here")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)

@@ -35,13 +35,12 @@ shunts are static.  With C_j the dynamic part of y_j:
 i.e. (C_j / w0) dV/dt = I_j - (y_j - j C_j) V - j C_j V.  With all derivatives zero these are
 the algebraic network's equations I = Y V, so both forms share their equilibria.
 
-The controllers see v_k and i_k = i_coupling,k * S_base / S_rated (converter pu); their rows are
-``controllers.dispatch_rhs``.  The Jacobian has a fixed CSC pattern per topology: all network
-entries are constant (precomputed values), the controller blocks dF/dv (Fv) and
-dF/di_coupling = Fi * S_base / S_rated are filled by :func:`dyn_jac_kernel` from
-``controllers.dispatch_jac``.  As in :mod:`.dae`, only the controllers' 2x2 voltage blocks are
-assembled (controllers with further states, e.g. ph15's s_Q, get no extra Jacobian entries), and
-the ``network`` gradient mode (network adjoint) is rejected.
+The converters see v_k and i_k = i_coupling,k * S_base / S_rated (converter pu); their rows
+are :func:`.converter.conv_rhs`.  The Jacobian has a fixed CSC pattern per topology: all
+network entries are constant (precomputed values); every converter's full block over its own
+states and its coupling current (d f_k / d x_k and d f_k / d i_coupling = Jxi * S_base / S_rated)
+is filled by :func:`dyn_jac_kernel` from :func:`.converter.conv_blocks`.  The ``network``
+gradient mode (network adjoint) is rejected.
 
 Index: a node with C_j = 0 and y_j = 0 joined only by inductive elements (e.g. a transformer
 star point, cigre-mv-der's 110 kV bus) would make the DAE index 2; such nodes get the dynamic-only

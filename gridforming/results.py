@@ -133,6 +133,8 @@ class Run:
                 "converter": cn,
                 "v_end": s[-1, 0], "P_end": s[-1, 2], "Q_end": s[-1, 3], "f_end_Hz": f[-1],
                 "v_min": np.min(s[:, 0]), "i_max": np.max(s[:, 5]),
+                "i_conv_max": (np.max(s[:, self.signal_names.index("i_conv")])
+                               if "i_conv" in self.signal_names else np.max(s[:, 5])),
                 "df_max_Hz": np.max(np.abs(f - self.case.f0_hz)),
             })
         return rows
@@ -144,11 +146,11 @@ class Run:
                 f"steps {self.stats.get('steps', '?')}")
         rows = self.summary_rows()
         lines = [head, f"{'converter':<14}{'|v| end':>9}{'P end':>9}{'Q end':>9}{'f end Hz':>11}"
-                       f"{'|v| min':>9}{'|i| max':>9}{'max|df| Hz':>12}"]
+                       f"{'|v| min':>9}{'|i| max':>9}{'|i_conv|max':>12}{'max|df| Hz':>12}"]
         shown = rows if len(rows) <= 12 else rows[:6] + rows[-6:]
         for r in shown:
             lines.append(f"{r['converter']:<14}{r['v_end']:9.4f}{r['P_end']:9.4f}{r['Q_end']:9.4f}"
-                         f"{r['f_end_Hz']:11.4f}{r['v_min']:9.4f}{r['i_max']:9.4f}"
+                         f"{r['f_end_Hz']:11.4f}{r['v_min']:9.4f}{r['i_max']:9.4f}{r['i_conv_max']:12.4f}"
                          f"{r['df_max_Hz']:12.4f}")
         if len(rows) > 12:
             lines.insert(8, f"... ({len(rows) - 12} more converters)")

@@ -283,7 +283,10 @@ class System:
         the outer voltage at v (or v + Z_v i), the inner states at their steady state."""
         x = np.zeros(self.nx)
         sa = self.sa
-        for k in range(int(sa.nc)):
+        ideal = self.modes == inner.M_IDEAL
+        x[sa.off[ideal]] = np.real(v[ideal])  # ideal: the outer voltage is v, extra states start at 0
+        x[sa.off[ideal] + 1] = np.imag(v[ideal])
+        for k in np.flatnonzero(~ideal):
             ik = np.conj(s[k] / v[k]) if v[k] != 0 else 0j
             no = len(self.modules[k].STATES)
             xo = np.zeros(no)

@@ -1,4 +1,4 @@
-"""PH-based design of the paper's reference [15], reduced ``ideal`` version (RECONSTRUCTION).
+"""PH-based design of the paper's reference [15] (RECONSTRUCTION), both fidelities.
 
 [15] L. Kong, Y. Xue, L. Qiao, F. Wang, "Control Design of Passive Grid-Forming
 Inverters in Port-Hamiltonian Framework", IEEE Trans. Power Electron. 39(1),
@@ -99,9 +99,11 @@ Assumptions (reconstruction):
    [15] is known to us.
 2. Reduced ``ideal`` version: the inner loops (auxiliary current loop,
    inductor-current control) realize the desired dv/dt exactly, so v (the
-   converter voltage behind z_c) is the only oscillator state.  H_P, the
-   port input L xi and the auxiliary loop of [15] are not modeled; the
-   reported energy is H_C alone.
+   converter voltage behind z_c) is the only oscillator state.  At the ``lc``
+   fidelity the auxiliary current loop is modeled as MODEL.md 3.3 states it (a PI
+   inductor-current controller with capacitor-voltage feed-forward; [15]'s own
+   current controller is unknown to us).  H_P and the port input L xi are not
+   modeled; the reported energy is H_C alone.
 3. Amplitude law: Table I's term C_f xi1 (v_ref^2 - v^2) v + C_f S_Q xi2 Qtil v
    is read as the capacitor current C_f dv/dt, hence dv/dt gets a v without
    C_f (MODEL.md's a).
@@ -127,12 +129,14 @@ Assumptions (reconstruction):
 10. The law is undefined at v = 0 (P / |v|^2); trajectories are assumed to
     stay away from it.
 
-Jacobian: ``jac`` gives the assembler's 2x2 blocks dF/dv|_i and dF/di of the
-voltage rows (with s held fixed in hysteresis mode).  The assembler's block
-contract has no room for the s couplings; ``jac_s`` provides them (dF/ds,
-ds'/dv|_i, ds'/di, ds'/ds) but the assembler does not call it, so
-``System.jac_ode`` is incomplete in hysteresis mode: use the explicit
-default solver there.  ``boundary`` and ``plus`` are fully covered.
+Jacobian: ``jac`` gives the 2x2 blocks dF/dv|_i and dF/di of the voltage rows (with s
+held fixed in hysteresis mode); ``jac_extra`` adds the s couplings (dF/ds, ds'/dv|_i, ds'/di,
+ds'/ds, from ``jac_s``), so every mode's Jacobian is complete.
+
+The ``lc`` fidelity (gridforming.inner, mode M_LC_CUR) realizes this law on an LC filter: the
+capacitor voltage is v, the right-hand side above is the *desired* dv/dt, and the auxiliary
+current loop of MODEL.md 3.3 tracks i_L* = i_o + j b_f v + (b_f / w0) dv/dt; C_f is then set
+to the filter's b_f.
 """
 
 from __future__ import annotations
