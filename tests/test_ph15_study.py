@@ -18,7 +18,13 @@ What is asserted: (a) H_C never increases in the boundary-layer mode through a P
 grid sag (ph15.py: dH_C/dt = -(C_f|v|^2/eps^2)(2 xi1 Phi^2/C_f + xi2 |z| sat(|z|/delta)) <= 0);
 (b) P is tracked after a P step at the closed-form rate (and only P/|v|^2 with the hysteresis
 relay, which settles off v_ref); (c) after a Q_ref step |v| slides to v_ref and Q stays at the
-network's value there, far from Q_ref; plus a smoke test of ``studies/ph15_smib.py --quick``.
+network's value there, far from Q_ref; (d) at the ``lc`` fidelity (LC filter, the capacitor voltage is
+the oscillator state, an inductor-current PI loop realizes the desired dv/dt; MODEL.md 3.3) P is still
+tracked after a P step and Q is not, from consistent lc initial states built here from the filter data
+of Pogaku et al. 2007 (Table I: 10 kVA, 220 V phase, 50 Hz, L_f 1.35 mH, R_f 0.1 ohm, C_f 50 uF,
+K_pc 10.5, K_ic 16e3; Z_b = 3 * 220^2 / 10e3 ohm): i_L = i_o + j b_f v (the capacitor current) and the
+current-loop integral gamma = r_f i_L / ki_i (capacitor-voltage feed-forward 1); plus a smoke test of
+``studies/ph15_smib.py --quick`` (both fidelities).
 """
 
 from __future__ import annotations
@@ -45,6 +51,12 @@ GAINS = {"xi2": XI2, "xi3": XI3, "alpha_d": 5.0, "C_f": C_F, "eps": EPS, "delta"
 RTOL, ATOL = 1e-10, 1e-12
 
 X = 2 * np.pi * F0 * L_G / (V_N**2 / S_N)
+
+# LC filter and current loop of the lc fidelity, per unit on the filter's own rating (Pogaku 2007)
+_ZB, _W = 3 * 220.0**2 / 10e3, 2 * np.pi * 50.0
+B_F, L_F, R_F = _W * 50e-6 * _ZB, _W * 1.35e-3 / _ZB, 0.1 / _ZB
+KP_I, KI_I = 10.5 / _ZB, 16e3 / _ZB
+LC = {"b_f": B_F, "l_f": L_F, "r_f": R_F, "kp_i": KP_I, "ki_i": KI_I, "ff_v": 1.0}
 
 
 def _v_ref() -> float:
@@ -204,6 +216,64 @@ def test_q_not_tracked_v_slides_to_v_ref(smib, q_new, scale):
     assert abs(P[-1] - 2.0) < 1e-4
 
 
+# --------------------------------------------------------------------------- (d) lc fidelity
+def lc_x0(smib, prm: dict, scale: float) -> np.ndarray:
+    """Consistent lc state at the dispatch angle with |v| = scale * v_ref (closed forms, by state name):
+    port current i_o = (v - Vg) / (jX), inductor current i_L = i_o + j b_f v, gamma = r_f i_L / ki_i."""
+    d0 = angle(P0)
+    v = scale * V_REF * np.exp(1j * d0)
+    i_o = (v - VG) / (1j * X)
+    i_l = i_o + 1j * B_F * v
+    gam = R_F * i_l / KI_I
+    vals = {"v_d": v.real, "v_q": v.imag, "s_Q": 0.0, "iL_d": i_l.real, "iL_q": i_l.imag,
+            "gi_d": gam.real, "gi_q": gam.imag}
+    names = gf.System(smib, "ph15", prm, fidelity="lc").state_names
+    assert {n.split(".", 1)[1] for n in names} == set(vals)
+    return np.array([vals[n.split(".", 1)[1]] for n in names])
+
+
+def test_lc_p_tracked_q_not_tracked_after_p_step(smib):
+    """lc, boundary layer, started at 0.97 v_ref with consistent inner states; P_ref 2 -> 2.5 MW at 0.5 s.
+
+    The lc port equilibrium is the ideal one (i_L = i_o + j b_f v carries the capacitor current, the
+    current-loop integral only cancels the r_f drop), so the same closed forms apply: P -> P_ref with
+    the slow rate lambda = xi3 Vg cos(d*)/(X v_ref) of the ideal law (the filter and current-loop modes
+    are >= ~1e3 1/s, ~1e3 lambda, so they shift lambda by ~1e-3 relative: rel 1e-2 as in the ideal
+    test), residual 0.5 MW e^(-lambda 11.5) ~ 4e-9 MW at 12 s, so |P - 2.5| < 1e-6 MW leaves room for
+    the solver (rodas4, rtol 1e-10); |v| slides to v_ref and Q goes to the network's Q there, not to
+    Q_ref = 0.5 Mvar.  C_f of [15] is the filter's b_f at lc (checked through H_C at t = 0)."""
+    prm = {**GAINS, **LC}
+    x0 = lc_x0(smib, prm, 0.97)
+    sysm = gf.System(smib, "ph15", prm, fidelity="lc")
+    v0 = np.array([x0[0] + 1j * x0[1]])
+    _, i0, _, _ = sysm.ports(0.0, x0)
+    assert abs(i0[0] - (v0[0] - VG) / (1j * X)) < 1e-12  # the network is the closed-form SMIB
+    assert np.allclose(sysm.equilibrium_states(v0, v0 * np.conj(i0)), x0, rtol=0, atol=1e-14)
+    P1 = 2.5 / S_N
+    lam = XI3 * VG * np.cos(angle(P1)) / (X * V_REF)
+    run = gf.simulate(smib, "ph15", prm, t_end=12.0, x0=x0, events=[gf.SetPoint(0.5, "vsc", p_mw=2.5)],
+                      fidelity="lc", solver="rodas4", rtol=RTOL, atol=ATOL)
+    assert run.status == "complete"
+    t = run.t
+    P = run.signal("P", "vsc", unit="phys")
+    Q = run.signal("Q", "vsc", unit="phys")
+    V = run.signal("v", "vsc")
+    f = run.signal("f", "vsc")
+    H0 = (0.5 * B_F * (0.97**2 - 1) * V_REF**2) ** 2 / (2 * EPS**2)
+    assert run.signal("H", "vsc")[0] == pytest.approx(H0, rel=1e-8)  # C_f = b_f (not the 0.05 passed)
+    assert 0.5 * np.exp(-lam * 11.5) < 1e-8
+    assert abs(P[-1] - 2.5) < 1e-6
+    assert abs(f[-1] - F0) < 1e-7
+    sel = (t >= 2.5) & (t <= 6.5)
+    slope = np.polyfit(t[sel], np.log(np.abs(P[sel] - 2.5)), 1)[0]
+    assert -slope == pytest.approx(lam, rel=1e-2)
+    # Q: the network's Q at |v| = v_ref, P = P_ref, not Q_ref
+    assert abs(V[0] - 0.97 * V_REF) < 1e-12
+    assert abs(V[-1] - V_REF) < 1e-8
+    assert abs(Q[-1] - q_net(P1) * S_N) < 1e-6
+    assert abs(Q[-1] - 0.5) > 0.1
+
+
 # --------------------------------------------------------------------------- the study script
 def _load_study():
     spec = importlib.util.spec_from_file_location("ph15_smib_study", STUDY)
@@ -215,25 +285,36 @@ def _load_study():
 
 def test_study_quick_smoke(tmp_path):
     mod = _load_study()
-    assert mod.main(["--out", str(tmp_path), "--quick"]) == 0
-    report = (tmp_path / "REPORT.md").read_text()
-    s = json.loads((tmp_path / "summary.json").read_text())
-    assert "reconstruction" in report and "ph15.py" in report
-    assert "Verdicts" in report and "| p_step | boundary |" in report
-    assert s["quick"] is True and s["fidelity"] == "ideal" and s["reconstruction"] is True
-    vd = s["verdicts"]
-    for key in ("P_tracked_boundary", "Q_not_tracked_boundary", "v_slides_to_v_ref_boundary",
-                "H_C_nonincreasing_boundary"):
-        assert vd[key] is True, (key, vd.get(key + "_evidence"))
-        assert isinstance(vd[key + "_evidence"], str)
-    assert "H_C_nonincreasing_hysteresis" in vd
-    assert s["closed_form"]["v_ref_pu"] == pytest.approx(V_REF, rel=1e-12)
+    assert mod.main(["--out", str(tmp_path), "--quick"]) == 0  # default: both fidelities
+    top = (tmp_path / "REPORT.md").read_text()
+    assert "Comparison" in top and "| sag_depth_0.8 |" in top
+    both = json.loads((tmp_path / "summary.json").read_text())
+    assert both["fidelity"] == "both" and [r["scenario"] for r in both["comparison"]]
+    assert both["fidelities"]["ideal"]["solver"]["name"] == "dopri5"
+    assert both["fidelities"]["lc"]["solver"]["name"] == "rodas4"
     scen = {"p_step", "fig5_steps", "q_step", "sag_residual_0.8", "sag_depth_0.8", "phase_jump_15deg"}
-    assert set(s["scenarios"]) == scen
-    assert {r["scenario"] for r in s["results"].values()} == scen
-    for r in s["results"].values():
-        assert r["status"] == "complete"
-        for k in ("peak_df_Hz", "min_v_pu", "H_increase_rel", "checkpoints"):
-            assert k in r
-    for fn in s["figures"].values():
-        assert (tmp_path / fn).stat().st_size > 20_000
+    for fid in ("ideal", "lc"):
+        d = tmp_path / fid
+        report = (d / "REPORT.md").read_text()
+        s = json.loads((d / "summary.json").read_text())
+        assert "reconstruction" in report and "ph15.py" in report
+        assert "Verdicts" in report and "| p_step | boundary |" in report
+        assert s["quick"] is True and s["fidelity"] == fid and s["reconstruction"] is True
+        vd = s["verdicts"]
+        for key in ("P_tracked_boundary", "Q_not_tracked_boundary", "v_slides_to_v_ref_boundary"):
+            assert vd[key] is True, (fid, key, vd.get(key + "_evidence"))
+            assert isinstance(vd[key + "_evidence"], str)
+        # the H_C claim is made for the ideal law; at lc the worst increase is a finding
+        assert vd["H_C_nonincreasing_boundary"] is (True if fid == "ideal" else None)
+        assert "H_C_nonincreasing_hysteresis" in vd and "P_over_v2_hysteresis_tol_pu" in vd
+        assert s["closed_form"]["v_ref_pu"] == pytest.approx(V_REF, rel=1e-12)
+        assert s["C_f_effective_pu"] == pytest.approx(C_F if fid == "ideal" else B_F, rel=1e-4)
+        assert set(s["scenarios"]) == scen and set(s["spikes"]) == scen
+        assert {r["scenario"] for r in s["results"].values()} == scen
+        for r in s["results"].values():
+            assert r["status"] == "complete"
+            for k in ("peak_df_Hz", "peak_df_after_5ms_Hz", "max_i_conv_pu", "min_v_pu", "H_increase_rel",
+                      "checkpoints"):
+                assert k in r
+        for fn in s["figures"].values():
+            assert (d / fn).stat().st_size > 20_000
