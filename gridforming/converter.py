@@ -22,7 +22,7 @@ from . import controllers as ctl
 from . import inner
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
+@nb.njit(cache=True, nogil=True)
 def conv_rhs(x, dx, sa, v, i, w):
     """dx for every converter's states, ports (v, i) and network gradient w given."""
     for gi in range(len(sa.codes)):

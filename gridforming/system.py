@@ -39,7 +39,7 @@ from .solvers.dopri5 import dopri5_core, register_entry
 
 SysArrays = namedtuple(
     "SysArrays", ["nc", "off", "codes", "modes", "grp_ptr", "grp_idx", "P", "scale", "active", "adj",
-                  "n_off", "ns", "ooff", "vo", "To", "Toi", "dxo", "Jxx", "Jxi"]
+                  "n_off", "n_comp", "ns", "ooff", "vo", "To", "Toi", "dxo", "Jxx", "Jxi"]
 )
 Buf = namedtuple("Buf", ["v", "isys", "iconv", "w", "g", "h", "VB", "vs", "work", "tmp"])
 
@@ -84,14 +84,25 @@ def _ports(t, x, net, sa, buf):
 
 @nb.njit(cache=True, nogil=True, inline="always")
 def _controllers(x, dx, sa, buf):
-    conv_rhs(x, dx, sa, buf.v, buf.iconv, buf.w)
+    """Ideal converters only: the registry's kernels inlined (the hot path)."""
+    for gi in range(len(sa.codes)):
+        idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
+        ctl.dispatch_rhs(sa.codes[gi], x, dx, idx, sa.off, buf.v, buf.iconv, buf.w, sa.P)
+    if sa.n_off > 0:
+        for k in range(sa.nc):
+            if sa.active[k] == 0.0:
+                for q in range(sa.ns[k]):
+                    dx[sa.off[k] + q] = 0.0
 
 
 @nb.njit(cache=True, nogil=True)
 def system_rhs(t, x, dx, net, sa, buf):
-    """dx = f(t, x) for the whole system (either kind of controller)."""
+    """dx = f(t, x) for the whole system (any controller, any fidelity)."""
     _ports(t, x, net, sa, buf)
-    _controllers(x, dx, sa, buf)
+    if sa.n_comp == 0:
+        _controllers(x, dx, sa, buf)
+    else:
+        conv_rhs(x, dx, sa, buf.v, buf.iconv, buf.w)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -104,6 +115,14 @@ def rhs_kernel(t, x, dx, args):
     net, sa, buf = args
     _ports_local(t, x, net, sa, buf)
     _controllers(x, dx, sa, buf)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def rhs_kernel_comp(t, x, dx, args):
+    """Solver-facing kernel for systems with composite (lc, virtual-impedance) converters."""
+    net, sa, buf = args
+    _ports_local(t, x, net, sa, buf)
+    conv_rhs(x, dx, sa, buf.v, buf.iconv, buf.w)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -270,7 +289,8 @@ class System:
         self.sa = SysArrays(nc=np.int64(nc), off=off, codes=(ukeys // 16).astype(np.int64),
                             modes=(ukeys % 16).astype(np.int64), grp_ptr=grp_ptr,
                             grp_idx=grp_idx, P=P, scale=scale.astype(float),
-                            active=np.ones(nc), adj=bool(adj), n_off=np.int64(0), ns=ns, ooff=ooff,
+                            active=np.ones(nc), adj=bool(adj), n_off=np.int64(0),
+                            n_comp=np.int64(np.sum(modes_all != inner.M_IDEAL)), ns=ns, ooff=ooff,
                             **scratch(nc, self.nx, int(ns.max()) if nc else 2, no_max))
         self.net_state = net_state or initial_network_state(case)
         self.set_network(self.net_state)
@@ -325,7 +345,12 @@ class System:
     @property
     def kernel(self):
         """(compiled f(t, x, dx, args), args) for the solvers."""
-        k = rhs_kernel_adj if self.sa.adj else rhs_kernel
+        if self.sa.adj:
+            k = rhs_kernel_adj
+        elif self.sa.n_comp:
+            k = rhs_kernel_comp
+        else:
+            k = rhs_kernel
         return k, (self.net.arrays, self.sa, self.buf)
 
     def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
@@ -530,5 +555,14 @@ def _dopri5_system_adj(args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max
                        max_steps, A, B, C, E, P, counters)
 
 
+@nb.njit(cache=True, nogil=True)
+def _dopri5_system_comp(args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps, A, B, C, E,
+                        P, counters):
+    """DOPRI5 bound to :func:`rhs_kernel_comp` (cached)."""
+    return dopri5_core(rhs_kernel_comp, args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax,
+                       max_steps, A, B, C, E, P, counters)
+
+
 register_entry(rhs_kernel, _dopri5_system)
+register_entry(rhs_kernel_comp, _dopri5_system_comp)
 register_entry(rhs_kernel_adj, _dopri5_system_adj)
