@@ -204,6 +204,7 @@ def rodas4_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0
     r = np.empty(n)
     xn = np.empty(n)
     err = np.empty(n)
+    work2 = np.empty(n)
     t = t0
     fun(t, x, f0, args)
     counters[_RHS] += 1
@@ -313,34 +314,43 @@ def rodas4_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0
             h_lu = h
             pivot_fails = 0
         # stages
+        # (stage sums as streaming passes over the rows of K: contiguous, vectorizable)
         for s in range(6):
             if s == 0:
                 for i in range(n):
                     fu[i] = f0[i]
             else:
                 for i in range(n):
-                    acc = 0.0
-                    for j in range(s):
-                        acc += A[s, j] * K[j, i]
-                    u[i] = x[i] + acc
+                    u[i] = x[i]
+                for j in range(s):
+                    a = A[s, j]
+                    Kj = K[j]
+                    for i in range(n):
+                        u[i] += a * Kj[i]
                 fun(t + CT[s] * h, u, fu, args)
             hd = h * D[s]
             for i in range(n):
-                acc = 0.0
-                for j in range(s):
-                    acc += C[s, j] * K[j, i]
-                r[i] = fu[i] + hd * ft[i] + mass[i] * (acc / h)
+                work2[i] = 0.0
+            for j in range(s):
+                c = C[s, j] / h
+                Kj = K[j]
+                for i in range(n):
+                    work2[i] += c * Kj[i]
+            for i in range(n):
+                r[i] = fu[i] + hd * ft[i] + mass[i] * work2[i]
             _lu_solve(n, q, rs, Lp, Li, Lx, Up, Ui, Ux, Ud, r, y, K[s])
         counters[_RHS] += 5
         counters[_STEPS] += 1
         for i in range(n):
-            acc = 0.0
-            ea = 0.0
-            for j in range(6):
-                acc += B[j] * K[j, i]
-                ea += E[j] * K[j, i]
-            xn[i] = x[i] + acc
-            err[i] = ea
+            xn[i] = x[i]
+            err[i] = 0.0
+        for j in range(6):
+            b = B[j]
+            e = E[j]
+            Kj = K[j]
+            for i in range(n):
+                xn[i] += b * Kj[i]
+                err[i] += e * Kj[i]
         en = _norm(err, x, xn, rtol, atol)
         if not np.isfinite(en):
             finite = True
@@ -362,16 +372,24 @@ def rodas4_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0
         if en <= 1.0:
             tn = t1 if last else t + h
             # dense output for requested times in (t, tn]
+            if jout < nout and t_out[jout] <= tn:
+                # H_1, H_2 of the continuous extension, once per step
+                for i in range(n):
+                    u[i] = 0.0
+                    work2[i] = 0.0
+                for j in range(5):
+                    a1 = H[0, j]
+                    a2 = H[1, j]
+                    Kj = K[j]
+                    for i in range(n):
+                        u[i] += a1 * Kj[i]
+                        work2[i] += a2 * Kj[i]
             while jout < nout and t_out[jout] <= tn:
                 th = (t_out[jout] - t) / h
                 th1 = 1.0 - th
+                Xo = X_out[jout]
                 for i in range(n):
-                    h1 = 0.0
-                    h2 = 0.0
-                    for j in range(5):
-                        h1 += H[0, j] * K[j, i]
-                        h2 += H[1, j] * K[j, i]
-                    X_out[jout, i] = th1 * x[i] + th * (xn[i] + th1 * (h1 + th * h2))
+                    Xo[i] = th1 * x[i] + th * (xn[i] + th1 * (u[i] + th * work2[i]))
                 jout += 1
             t = tn
             for i in range(n):
