@@ -4,6 +4,7 @@
     python3 tasks.py demo     # set up, run the main job (paper-smib + mesh(10)), write HDF5 + PNG
     python3 tasks.py test     # set up, run the test suite
     python3 tasks.py bench    # set up, run the engine benchmark (studies/bench_engine.py)
+    python3 tasks.py bench-stiff  # the stiff benchmark (studies/bench_stiff.py, about 30 min)
     python3 tasks.py lint     # ruff
 """
 
@@ -46,7 +47,7 @@ def main(argv: list[str]) -> int:
         print(__doc__)
         return 0 if argv else 2
     task, rest = argv[0], argv[1:]
-    if task not in ("demo", "test", "bench", "lint", "setup"):
+    if task not in ("demo", "test", "bench", "bench-stiff", "lint", "setup"):
         print(f"tasks.py: unknown task {task!r}\n{__doc__}", file=sys.stderr)
         return 2
     setup()
@@ -58,6 +59,8 @@ def main(argv: list[str]) -> int:
         return run(str(PY), "-m", "pytest", "-q", *rest)
     if task == "bench":
         return run(str(PY), "studies/bench_engine.py", *rest)
+    if task == "bench-stiff":
+        return run(str(PY), "studies/bench_stiff.py", *rest)
     return run(str(BIN / "ruff"), "check", ".", *rest)
 
 
