@@ -54,3 +54,34 @@ def test_console_script_installed():
     r = subprocess.run([sys.executable, "-m", "gridforming.cli", "cases"], capture_output=True,
                        text=True, timeout=120)
     assert r.returncode == 0 and "paper-smib" in r.stdout
+
+
+def test_run_lc_fault_reports_overcurrent(tmp_path, capsys):
+    """--fidelity lc with inner parameters: a deep sag pushes the bridge current of paper-smib's
+    converter to about 1.0 pu; with i_max = 0.8 the summary names the overcurrent.  With the
+    saturation limiter the current is held near i_max (it overshoots by about 12 % for a
+    millisecond, the current loop's response: README, current limiting)."""
+    from gridforming.store import open_run
+
+    out = tmp_path / "lc.h5"
+    base = ["run", "paper-smib", "--controller", "dvoc", "--fidelity", "lc", "--solver", "rodas4",
+            "--rtol", "1e-5", "--atol", "1e-7", "--event", "sag@0.1:depth=0.9,duration=0.05",
+            "--t-end", "0.3", "--out", str(out), "--quiet", "--param", "i_max=0.8"]
+    assert main([*base, "--run-id", "free"]) == 0
+    assert "overcurrent (|i_conv| > i_max) at 1 converter(s): vsc" in capsys.readouterr().out
+    assert main([*base, "--run-id", "lim", "--param", "limiter=saturation"]) == 0
+    free, lim = open_run(out, "free"), open_run(out, "lim")
+    r_free = free.signal("i_ratio", "vsc")
+    r_lim = lim.signal("i_ratio", "vsc")
+    assert r_free.max() > 1.2
+    assert r_lim.max() < 1.2 and lim.signal("sat", "vsc").max() > 0
+    late = (lim.t > 0.1 + 0.02) & (lim.t < 0.15)  # in the sag, after the current loop transient (~13 ms)
+    assert r_lim[late].max() <= 1.0 + 1e-3
+    with pytest.raises(SystemExit) as ei:  # argparse: usage error, exit code 2
+        main(["run", "paper-smib", "--fidelity", "rlc", "--t-end", "1", "--out", str(out)])
+    assert ei.value.code == 2
+
+
+def test_python_m_entry_point():
+    r = subprocess.run([sys.executable, "-m", "gridforming", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "usage" in r.stdout
