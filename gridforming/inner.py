@@ -264,6 +264,34 @@ def fill_outer_voltage(x, idx, off, ooff, vo):
         vo[kk] = x[o] + 1j * x[o + 1]
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _lc_refs(P, kk, x, o, v, i):
+    """M_LC: the voltage reference v* = v_o - Z_v i and the unsaturated current reference u."""
+    r0 = ICOL0
+    ix = i[kk].real
+    iy = i[kk].imag
+    zr, zx, _, _ = _zv(r0, P, kk, ix, iy)
+    sx = x[o + 8] - (zr * ix - zx * iy)
+    sy = x[o + 9] - (zr * iy + zx * ix)
+    bf = P[kk, r0 + I_BF]
+    kpv = P[kk, r0 + I_KPV]
+    kiv = P[kk, r0 + I_KIV]
+    ff = P[kk, r0 + I_FFI]
+    vcx = v[kk].real
+    vcy = v[kk].imag
+    ux = ff * ix - bf * vcy + kpv * (sx - vcx) + kiv * x[o + 6]
+    uy = ff * iy + bf * vcx + kpv * (sy - vcy) + kiv * x[o + 7]
+    return sx, sy, ux, uy
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _cur_ref(P, kk, v, i, fx, fy):
+    """M_LC_CUR: the unsaturated current reference i_o + j b_f v_c + (b_f / w0) f."""
+    bf = P[kk, ICOL0 + I_BF]
+    c = bf / P[kk, ICOL0 + I_W0]
+    return i[kk].real - bf * v[kk].imag + c * fx, i[kk].imag + bf * v[kk].real + c * fy
+
+
 @nb.njit(cache=True, nogil=True)
 def rhs(mode, x, dx, idx, off, P, v, i):
     """Inner/filter rows after the outer rows were written (see the module docstring)."""
@@ -292,16 +320,10 @@ def rhs(mode, x, dx, idx, off, P, v, i):
         ffv = P[kk, r0 + I_FFV]
         if mode == M_LC:
             pl = o + 2
-            zr, zx, _, _ = _zv(r0, P, kk, ix, iy)
-            sx = x[o + 8] - (zr * ix - zx * iy)
-            sy = x[o + 9] - (zr * iy + zx * ix)
+            sx, sy, ux, uy = _lc_refs(P, kk, x, o, v, i)
             evx = sx - vcx
             evy = sy - vcy
             kpv = P[kk, r0 + I_KPV]
-            kiv = P[kk, r0 + I_KIV]
-            ff = P[kk, r0 + I_FFI]
-            ux = ff * ix - bf * vcy + kpv * evx + kiv * x[o + 6]
-            uy = ff * iy + bf * vcx + kpv * evy + kiv * x[o + 7]
             isx, isy, _ = _sat(P, kk, ux, uy)
             if kpv > 0.0:
                 dx[o + 6] = evx + (isx - ux) / kpv
@@ -311,9 +333,7 @@ def rhs(mode, x, dx, idx, off, P, v, i):
                 dx[o + 7] = evy
         else:  # M_LC_CUR: dx[o], dx[o+1] hold the desired dv_c/dt from the outer loop
             pl = o + int(P[kk, r0 + I_NO])
-            c = bf / w0
-            ux = ix - bf * vcy + c * dx[o]
-            uy = iy + bf * vcx + c * dx[o + 1]
+            ux, uy = _cur_ref(P, kk, v, i, dx[o], dx[o + 1])
             isx, isy, _ = _sat(P, kk, ux, uy)
         ilx = x[pl]
         ily = x[pl + 1]
@@ -395,8 +415,6 @@ def jac(mode, x, dxo, idx, off, P, v, i, To, Toi, Jxx, Jxi):
             Jxi[kk, 1, 0] = -it * z10
             Jxi[kk, 1, 1] = -it * z11
             continue
-        vcx = v[kk].real
-        vcy = v[kk].imag
         lf = P[kk, r0 + I_LF]
         rf = P[kk, r0 + I_RF]
         bf = P[kk, r0 + I_BF]
@@ -413,11 +431,7 @@ def jac(mode, x, dxo, idx, off, P, v, i, To, Toi, Jxx, Jxi):
             kpv = P[kk, r0 + I_KPV]
             kiv = P[kk, r0 + I_KIV]
             ff = P[kk, r0 + I_FFI]
-            zr, zx, _, _ = _zv(r0, P, kk, ix, iy)
-            sx = x[off[kk] + 8] - (zr * ix - zx * iy)
-            sy = x[off[kk] + 9] - (zr * iy + zx * ix)
-            ux = ff * ix - bf * vcy + kpv * (sx - vcx) + kiv * x[off[kk] + 6]
-            uy = ff * iy + bf * vcx + kpv * (sy - vcy) + kiv * x[off[kk] + 7]
+            _, _, ux, uy = _lc_refs(P, kk, x, off[kk], v, i)
             # u = F i + j bf vc + kpv (vo - Zv i - vc) + kiv xi
             Du[0, 0] = -kpv
             Du[0, 1] = -bf
@@ -464,10 +478,7 @@ def jac(mode, x, dxo, idx, off, P, v, i, To, Toi, Jxx, Jxi):
             Dui[0, 1] = c * Toi[kk, 0, 1]
             Dui[1, 0] = c * Toi[kk, 1, 0]
             Dui[1, 1] = 1.0 + c * Toi[kk, 1, 1]
-            fx = dxo[off[kk]]
-            fy = dxo[off[kk] + 1]
-            ux = ix - bf * vcy + c * fx
-            uy = iy + bf * vcx + c * fy
+            ux, uy = _cur_ref(P, kk, v, i, dxo[off[kk]], dxo[off[kk] + 1])
             s00, s01, s10, s11 = _sat_jac(P, kk, ux, uy)
         # di*/d. = S du/d.
         Ds = np.zeros((2, nsx))
@@ -520,23 +531,12 @@ def signals(x, off, P, v, i, dxo, out_row):
         ic = np.sqrt(ix * ix + iy * iy)
         sat = 0.0
         if mode == M_LC or mode == M_LC_CUR:
-            bf = P[kk, r0 + I_BF]
-            vcx = v[kk].real
-            vcy = v[kk].imag
             if mode == M_LC:
                 pl = o + 2
-                sx = x[o + 8] - (zr * ix - zx * iy)
-                sy = x[o + 9] - (zr * iy + zx * ix)
-                kpv = P[kk, r0 + I_KPV]
-                kiv = P[kk, r0 + I_KIV]
-                ff = P[kk, r0 + I_FFI]
-                ux = ff * ix - bf * vcy + kpv * (sx - vcx) + kiv * x[o + 6]
-                uy = ff * iy + bf * vcx + kpv * (sy - vcy) + kiv * x[o + 7]
+                _, _, ux, uy = _lc_refs(P, kk, x, o, v, i)
             else:
                 pl = o + int(P[kk, r0 + I_NO])
-                c = bf / P[kk, r0 + I_W0]
-                ux = ix - bf * vcy + c * dxo[o]
-                uy = iy + bf * vcx + c * dxo[o + 1]
+                ux, uy = _cur_ref(P, kk, v, i, dxo[o], dxo[o + 1])
             ic = np.sqrt(x[pl] ** 2 + x[pl + 1] ** 2)
             _, _, s = _sat(P, kk, ux, uy)
             sat = 1.0 - s
