@@ -99,13 +99,15 @@ PARAMS = (
           "virtual-impedance slope (default: limits a bolted port fault to i_max)", ">0"),
     Param("tau_v", "s", 1e-3, "voltage-tracking lag of an ideal converter with virtual impedance",
           ">0"),
+    Param("tau_vi", "s", 0.0, "low-pass time constant of the output current the virtual impedance "
+          "acts on (0: the instantaneous current; > 0 adds the filter states ivi_d, ivi_q)", ">=0"),
 )
 NAMES = {p.name for p in PARAMS}
 
 ICOL0 = 16  # first inner column of a parameter row (every outer controller has NCOL <= ICOL0)
 (I_MODE, I_LF, I_RF, I_BF, I_KPV, I_KIV, I_KPI, I_KII, I_FFI, I_FFV, I_IMAX, I_SAT, I_VI, I_ITH,
- I_XR, I_KVI, I_TAUV, I_NO, I_W0) = range(19)
-NI = 19
+ I_XR, I_KVI, I_TAUV, I_NO, I_W0, I_TAUI) = range(20)
+NI = 20
 M_IDEAL, M_IDEAL_VI, M_LC, M_LC_CUR = 0, 1, 2, 3
 N_INNER = {M_IDEAL: 0, M_IDEAL_VI: 2, M_LC: 8, M_LC_CUR: 4}
 INNER_NAMES = {M_IDEAL: (), M_IDEAL_VI: ("v_d", "v_q"),
@@ -133,14 +135,20 @@ def mode_of(fidelity: str, outer, limiter: str) -> int:
     return M_LC
 
 
-def state_names(mode: int, outer) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """Names and units of a converter's states in the composite layout."""
+VI_NAMES = ("ivi_d", "ivi_q")  # the low-passed output current the virtual impedance acts on
+
+
+def state_names(mode: int, outer, vi: bool = False) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """Names and units of a converter's states in the composite layout: inner, outer, then (with
+    the virtual impedance) its filtered current."""
     on, ou = tuple(outer.STATES), tuple(outer.STATE_UNITS)
     if mode == M_IDEAL:
         return on, ou
     if mode == M_LC_CUR:
         return on + INNER_NAMES[mode], ou + INNER_UNITS[mode]
     ref = ("vo_d", "vo_q") + on[2:]
+    if vi:
+        return INNER_NAMES[mode] + ref + VI_NAMES, INNER_UNITS[mode] + ou + ("pu", "pu")
     return INNER_NAMES[mode] + ref, INNER_UNITS[mode] + ou
 
 
@@ -156,7 +164,8 @@ def setup(case, idx: np.ndarray, values: dict, mode: int, n_outer: int, v: np.nd
     rows[:, I_MODE] = mode
     for name, col in (("l_f", I_LF), ("r_f", I_RF), ("b_f", I_BF), ("kp_v", I_KPV), ("ki_v", I_KIV),
                       ("kp_i", I_KPI), ("ki_i", I_KII), ("ff_i", I_FFI),
-                      ("i_max", I_IMAX), ("i_th", I_ITH), ("sigma_vi", I_XR), ("tau_v", I_TAUV)):
+                      ("i_max", I_IMAX), ("i_th", I_ITH), ("sigma_vi", I_XR), ("tau_v", I_TAUV),
+                      ("tau_vi", I_TAUI)):
         rows[:, col] = vals[name]
     rows[:, I_FFV] = (1.0 if mode == M_LC_CUR else 0.0) if vals["ff_v"] is None else vals["ff_v"]
     lim = vals["limiter"]
@@ -198,6 +207,11 @@ def steady_state(row: np.ndarray, v: complex, i: complex) -> dict:
     return out
 
 
+def has_vi_filter(row: np.ndarray) -> bool:
+    """True if the converter (parameter row) carries the virtual impedance's current filter states."""
+    return bool(row[ICOL0 + I_VI] and row[ICOL0 + I_TAUI] > 0)
+
+
 def _zv_py(r, i: complex) -> complex:
     if not r[I_VI]:
         return 0j
@@ -218,10 +232,11 @@ def initial_states(row: np.ndarray, v: complex, i: complex, n_outer: int, x_oute
         return np.concatenate([xo, [ss["i_L"].real, ss["i_L"].imag, ss["gamma"].real,
                                     ss["gamma"].imag]])
     xo[0], xo[1] = ss["v_o"].real, ss["v_o"].imag
+    tail = [i.real, i.imag] if has_vi_filter(row) else []  # the filtered current equals i at rest
     if mode == M_IDEAL_VI:
-        return np.concatenate([[v.real, v.imag], xo])
+        return np.concatenate([[v.real, v.imag], xo, tail])
     return np.concatenate([[v.real, v.imag, ss["i_L"].real, ss["i_L"].imag, ss["gamma"].real,
-                            ss["gamma"].imag, ss["xi"].real, ss["xi"].imag], xo])
+                            ss["gamma"].imag, ss["xi"].real, ss["xi"].imag], xo, tail])
 
 
 # ---------------------------------------------------------------------------
@@ -265,14 +280,47 @@ def fill_outer_voltage(x, idx, off, ooff, vo):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
+def _vi_pos(P, kk, o, sh):
+    """Position of the filtered current i_f (after the sh inner and the outer states)."""
+    return o + sh + int(P[kk, ICOL0 + I_NO])
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _vi_current(P, kk, x, pf, ix, iy):
+    """The current the virtual impedance acts on: i_f (states at pf) if tau_vi > 0, else i."""
+    if P[kk, ICOL0 + I_TAUI] > 0.0:
+        return x[pf], x[pf + 1]
+    return ix, iy
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _vi_drop(P, kk, x, pf, ix, iy):
+    """The virtual-impedance drop Z_v(|i_v|) i_v, i_v = :func:`_vi_current` (0 without the limiter)."""
+    if P[kk, ICOL0 + I_VI] == 0.0:
+        return 0.0, 0.0
+    fx, fy = _vi_current(P, kk, x, pf, ix, iy)
+    zr, zx, _, _ = _zv(ICOL0, P, kk, fx, fy)
+    return zr * fx - zx * fy, zr * fy + zx * fx
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _vi_filter_rows(P, kk, x, dx, pf, ix, iy):
+    """tau_vi di_f/dt = i - i_f (rows present only with the virtual impedance and tau_vi > 0)."""
+    if P[kk, ICOL0 + I_VI] != 0.0 and P[kk, ICOL0 + I_TAUI] > 0.0:
+        tf = P[kk, ICOL0 + I_TAUI]
+        dx[pf] = (ix - x[pf]) / tf
+        dx[pf + 1] = (iy - x[pf + 1]) / tf
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
 def _lc_refs(P, kk, x, o, v, i):
-    """M_LC: the voltage reference v* = v_o - Z_v i and the unsaturated current reference u."""
+    """M_LC: the voltage reference v* = v_o - Z_v(|i_v|) i_v and the unsaturated current reference u."""
     r0 = ICOL0
     ix = i[kk].real
     iy = i[kk].imag
-    zr, zx, _, _ = _zv(r0, P, kk, ix, iy)
-    sx = x[o + 8] - (zr * ix - zx * iy)
-    sy = x[o + 9] - (zr * iy + zx * ix)
+    dvx, dvy = _vi_drop(P, kk, x, _vi_pos(P, kk, o, 8), ix, iy)
+    sx = x[o + 8] - dvx
+    sy = x[o + 9] - dvy
     bf = P[kk, r0 + I_BF]
     kpv = P[kk, r0 + I_KPV]
     kiv = P[kk, r0 + I_KIV]
@@ -304,12 +352,12 @@ def rhs(mode, x, dx, idx, off, P, v, i):
         vcx = v[kk].real
         vcy = v[kk].imag
         if mode == M_IDEAL_VI:
-            zr, zx, _, _ = _zv(r0, P, kk, ix, iy)
+            pf = _vi_pos(P, kk, o, 2)
+            dvx, dvy = _vi_drop(P, kk, x, pf, ix, iy)
             tau = P[kk, r0 + I_TAUV]
-            sx = x[o + 2] - (zr * ix - zx * iy)
-            sy = x[o + 3] - (zr * iy + zx * ix)
-            dx[o] = (sx - vcx) / tau
-            dx[o + 1] = (sy - vcy) / tau
+            dx[o] = (x[o + 2] - dvx - vcx) / tau
+            dx[o + 1] = (x[o + 3] - dvy - vcy) / tau
+            _vi_filter_rows(P, kk, x, dx, pf, ix, iy)
             continue
         lf = P[kk, r0 + I_LF]
         rf = P[kk, r0 + I_RF]
@@ -331,6 +379,7 @@ def rhs(mode, x, dx, idx, off, P, v, i):
             else:
                 dx[o + 6] = evx
                 dx[o + 7] = evy
+            _vi_filter_rows(P, kk, x, dx, _vi_pos(P, kk, o, 8), ix, iy)
         else:  # M_LC_CUR: dx[o], dx[o+1] hold the desired dv_c/dt from the outer loop
             pl = o + int(P[kk, r0 + I_NO])
             ux, uy = _cur_ref(P, kk, v, i, dx[o], dx[o + 1])
@@ -401,19 +450,36 @@ def jac(mode, x, dxo, idx, off, P, v, i, To, Toi, Jxx, Jxi):
                 Jxx[kk, sh + p, sh + q] = To[kk, p, q]
             Jxi[kk, sh + p, 0] = Toi[kk, p, 0]
             Jxi[kk, sh + p, 1] = Toi[kk, p, 1]
-        ix = i[kk].real
-        iy = i[kk].imag
-        z00, z01, z10, z11 = _zv_jac(r0, P, kk, ix, iy)
+        # the virtual impedance acts on i_v: the filtered current (own states at local lf_, if
+        # tau_vi > 0; Zd = d(Z_v i_v)/d i_v goes to those columns of Jxx) or i (to Jxi: Zi)
+        lf_ = sh + no
+        ivx, ivy = _vi_current(P, kk, x, off[kk] + lf_, i[kk].real, i[kk].imag)
+        z00, z01, z10, z11 = _zv_jac(r0, P, kk, ivx, ivy)
+        filt = P[kk, r0 + I_VI] != 0.0 and P[kk, r0 + I_TAUI] > 0.0
+        # split into Zd (state columns) and Zi (current columns)
+        d00, d01, d10, d11 = (z00, z01, z10, z11) if filt else (0.0, 0.0, 0.0, 0.0)
+        i00, i01, i10, i11 = (0.0, 0.0, 0.0, 0.0) if filt else (z00, z01, z10, z11)
+        if filt:
+            itf = 1.0 / P[kk, r0 + I_TAUI]
+            Jxx[kk, lf_, lf_] = -itf
+            Jxx[kk, lf_ + 1, lf_ + 1] = -itf
+            Jxi[kk, lf_, 0] = itf
+            Jxi[kk, lf_ + 1, 1] = itf
         if mode == M_IDEAL_VI:
             it = 1.0 / P[kk, r0 + I_TAUV]
             Jxx[kk, 0, 0] = -it
             Jxx[kk, 1, 1] = -it
             Jxx[kk, 0, 2] = it
             Jxx[kk, 1, 3] = it
-            Jxi[kk, 0, 0] = -it * z00
-            Jxi[kk, 0, 1] = -it * z01
-            Jxi[kk, 1, 0] = -it * z10
-            Jxi[kk, 1, 1] = -it * z11
+            if filt:
+                Jxx[kk, 0, lf_] = -it * d00
+                Jxx[kk, 0, lf_ + 1] = -it * d01
+                Jxx[kk, 1, lf_] = -it * d10
+                Jxx[kk, 1, lf_ + 1] = -it * d11
+            Jxi[kk, 0, 0] = -it * i00
+            Jxi[kk, 0, 1] = -it * i01
+            Jxi[kk, 1, 0] = -it * i10
+            Jxi[kk, 1, 1] = -it * i11
             continue
         lf = P[kk, r0 + I_LF]
         rf = P[kk, r0 + I_RF]
@@ -432,7 +498,7 @@ def jac(mode, x, dxo, idx, off, P, v, i, To, Toi, Jxx, Jxi):
             kiv = P[kk, r0 + I_KIV]
             ff = P[kk, r0 + I_FFI]
             _, _, ux, uy = _lc_refs(P, kk, x, off[kk], v, i)
-            # u = F i + j bf vc + kpv (vo - Zv i - vc) + kiv xi
+            # u = F i + j bf vc + kpv (vo - Zv(|i_f|) i_f - vc) + kiv xi
             Du[0, 0] = -kpv
             Du[0, 1] = -bf
             Du[1, 0] = bf
@@ -441,10 +507,15 @@ def jac(mode, x, dxo, idx, off, P, v, i, To, Toi, Jxx, Jxi):
             Du[1, 7] = kiv
             Du[0, 8] = kpv
             Du[1, 9] = kpv
-            Dui[0, 0] = ff - kpv * z00
-            Dui[0, 1] = -kpv * z01
-            Dui[1, 0] = -kpv * z10
-            Dui[1, 1] = ff - kpv * z11
+            if filt:
+                Du[0, lf_] = -kpv * d00
+                Du[0, lf_ + 1] = -kpv * d01
+                Du[1, lf_] = -kpv * d10
+                Du[1, lf_ + 1] = -kpv * d11
+            Dui[0, 0] = ff - kpv * i00
+            Dui[0, 1] = -kpv * i01
+            Dui[1, 0] = -kpv * i10
+            Dui[1, 1] = ff - kpv * i11
             s00, s01, s10, s11 = _sat_jac(P, kk, ux, uy)
             # xi rows: e_v + (S - I) u / kpv ; e_v = vo - Zv i - vc
             c00 = (s00 - 1.0) / kpv if kpv > 0 else 0.0
@@ -458,13 +529,18 @@ def jac(mode, x, dxo, idx, off, P, v, i, To, Toi, Jxx, Jxi):
             Jxx[kk, 7, 1] -= 1.0
             Jxx[kk, 6, 8] += 1.0
             Jxx[kk, 7, 9] += 1.0
+            if filt:
+                Jxx[kk, 6, lf_] -= d00
+                Jxx[kk, 6, lf_ + 1] -= d01
+                Jxx[kk, 7, lf_] -= d10
+                Jxx[kk, 7, lf_ + 1] -= d11
             for q in range(2):
                 Jxi[kk, 6, q] = c00 * Dui[0, q] + c01 * Dui[1, q]
                 Jxi[kk, 7, q] = c10 * Dui[0, q] + c11 * Dui[1, q]
-            Jxi[kk, 6, 0] -= z00
-            Jxi[kk, 6, 1] -= z01
-            Jxi[kk, 7, 0] -= z10
-            Jxi[kk, 7, 1] -= z11
+            Jxi[kk, 6, 0] -= i00
+            Jxi[kk, 6, 1] -= i01
+            Jxi[kk, 7, 0] -= i10
+            Jxi[kk, 7, 1] -= i11
         else:
             pl = no
             c = bf / w0
@@ -527,7 +603,10 @@ def signals(x, off, P, v, i, dxo, out_row):
         mode = P[kk, r0 + I_MODE]
         ix = i[kk].real
         iy = i[kk].imag
-        zr, zx, _, _ = _zv(r0, P, kk, ix, iy)
+        zr, zx = 0.0, 0.0
+        if P[kk, r0 + I_VI] != 0.0:
+            ivx, ivy = _vi_current(P, kk, x, _vi_pos(P, kk, o, 2 if mode == M_IDEAL_VI else 8), ix, iy)
+            zr, zx, _, _ = _zv(r0, P, kk, ivx, ivy)
         ic = np.sqrt(ix * ix + iy * iy)
         sat = 0.0
         if mode == M_LC or mode == M_LC_CUR:

@@ -28,6 +28,9 @@ from .system import System
 DEFAULT_RTOL = 1e-6
 DEFAULT_ATOL = 1e-8
 MAX_OUTPUT_VALUES = 2.0e7  # samples x states kept in memory by default
+# a run whose state leaves |x| <= this (pu; integrator states pu s) has diverged: it stops as failed,
+# keeping the samples up to the first one beyond the bound
+DIVERGENCE_BOUND = 1.0e6
 
 
 def _output_grid(t_end: float, dt_out: float | None, nx: int, event_times) -> np.ndarray:
@@ -233,11 +236,21 @@ def simulate(
                         counters[key] += val
                 counters["segments"] += 1
                 nf = seg.n_filled
+                div = _diverged(seg.x_out[:nf], seg.x_end)
+                if div is not None:
+                    nf = min(nf, div[0] + 1)
                 if nf:
                     T[filled:filled + nf] = t_out[:nf]
-                    X[filled:filled + nf] = seg.x_out
-                    S[filled:filled + nf] = signals(t_out[:nf], seg.x_out)
+                    X[filled:filled + nf] = seg.x_out[:nf]
+                    S[filled:filled + nf] = signals(t_out[:nf], seg.x_out[:nf])
                     filled += nf
+                if div is not None:
+                    names = dyn.names if dyn is not None else system.state_names
+                    t_div = t_out[div[0]] if div[0] < len(t_out) and div[0] < seg.n_filled else seg.t_end
+                    status = "failed"
+                    message = (f"the run diverged: state {names[div[1]]} reached {div[2]:.3g} (bound "
+                               f"{DIVERGENCE_BOUND:g}) at t = {t_div:.6g} s with solver {slv.name}")
+                    raise _Stop
                 if seg.status != 0:
                     status = "failed"
                     message = (f"integration failed at t = {seg.t_end:.6g} s with solver "
@@ -313,6 +326,22 @@ def _dae_form(system: System):
         cached = (system.net.arrays, system.sa, DaeForm(system))
         system._dae_form = cached
     return cached[2]
+
+
+def _diverged(X: np.ndarray, x_end: np.ndarray):
+    """(row, state, value) of the first output row with a finite |x| > DIVERGENCE_BOUND (row =
+    len(X) if only the segment's end state is beyond it), or None."""
+    with np.errstate(invalid="ignore"):
+        for row0, M in ((0, X), (len(X), np.asarray(x_end)[None])):
+            if not M.size:
+                continue
+            big = np.abs(M) > DIVERGENCE_BOUND  # NaN compares False
+            rows = np.flatnonzero(big.any(axis=1))
+            if len(rows):
+                r = rows[0]
+                k = int(np.flatnonzero(big[r])[0])
+                return row0 + r, k, float(M[r, k])
+    return None
 
 
 class _Stop(Exception):

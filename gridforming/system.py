@@ -276,7 +276,8 @@ class System:
         ukeys = np.unique(keys)
         grp_idx = np.concatenate([np.flatnonzero(keys == u) for u in ukeys]).astype(np.int64)
         grp_ptr = np.concatenate([[0], np.cumsum([np.sum(keys == u) for u in ukeys])]).astype(np.int64)
-        layouts = [inner.state_names(int(modes_all[k]), mods[k]) for k in range(nc)]
+        layouts = [inner.state_names(int(modes_all[k]), mods[k], inner.has_vi_filter(P[k]))
+                   for k in range(nc)]
         ns = np.array([len(lay[0]) for lay in layouts], np.int64)
         off = np.concatenate([[0], np.cumsum(ns)[:-1]]).astype(np.int64)
         ooff = off + np.array([inner.outer_shift(int(md)) for md in modes_all], np.int64)
@@ -335,7 +336,24 @@ class System:
             dw=np.asarray(state.src_dw, float).copy(), t_ref=np.asarray(state.src_t_ref, float).copy())
 
     def set_params(self, P: np.ndarray) -> None:
-        self.sa = self.sa._replace(P=np.ascontiguousarray(P, float))
+        """Replace the parameter rows (same shape).  Columns that fix a converter's state layout
+        (inner mode, outer state count, the virtual impedance's current filter) cannot change."""
+        P = np.ascontiguousarray(P, float)
+        old = self.sa.P
+        if P.shape != old.shape:
+            raise InputError(f"parameter array must have shape {old.shape}, got {P.shape}")
+        c0 = inner.ICOL0
+
+        def layout(Q):
+            filt = (Q[:, c0 + inner.I_VI] != 0) & (Q[:, c0 + inner.I_TAUI] > 0)
+            return np.column_stack([Q[:, c0 + inner.I_MODE], Q[:, c0 + inner.I_NO], filt])
+
+        bad = np.flatnonzero(np.any(layout(P) != layout(old), axis=1))
+        if len(bad):
+            raise InputError(f'converter "{self.case.converters.names[bad[0]]}": a parameter change may '
+                             "not change the state layout (fidelity, limiter mode or whether "
+                             "tau_vi > 0); build a new System instead")
+        self.sa = self.sa._replace(P=P)
 
     @property
     def P(self) -> np.ndarray:

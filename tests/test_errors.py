@@ -159,3 +159,34 @@ def test_solver_and_network_combinations_rejected():
         gf.simulate(case, "ph-lvoc", {"gradient": "network"}, t_end=0.1, solver="rodas4")
     with pytest.raises(InputError, match='network must be "algebraic" or "dynamic"'):
         gf.simulate(case, "dvoc", t_end=0.1, network="emt")
+
+
+def test_divergence_stops_the_run_and_keeps_earlier_samples(monkeypatch):
+    """A state beyond simulate.DIVERGENCE_BOUND (here injected into the solver's output from
+    t = 0.3 s on) ends the run as failed, names the state and keeps every sample before it."""
+    import sys
+
+    from gridforming.solvers import Dopri5
+
+    orig = Dopri5.integrate
+
+    def blow_up(self, problem, t0, t1, x0, t_out, h0=0.0):
+        seg = orig(self, problem, t0, t1, x0, t_out, h0)
+        late = np.asarray(t_out[:seg.n_filled]) >= 0.3 - 1e-9
+        seg.x_out[late, 1] = 1e9
+        if t1 >= 0.3:
+            seg.x_end = seg.x_end.copy()
+            seg.x_end[1] = 1e9
+        return seg
+
+    monkeypatch.setattr(Dopri5, "integrate", blow_up)
+    case = gf.load_case("paper-smib")
+    with pytest.raises(gf.SimulationError, match="diverged") as info:
+        gf.simulate(case, "dvoc", t_end=0.5, solver="dopri5", rtol=1e-6, atol=1e-8, dt_out=0.01)
+    run = info.value.run
+    assert run.status == "failed"
+    name = run.state_names[1]
+    assert name in str(info.value) and "t = 0.3" in str(info.value)
+    assert abs(run.t[-1] - 0.3) < 1e-9 and run.x[-1, 1] == 1e9  # the first bad sample is kept
+    bound = sys.modules["gridforming.simulate"].DIVERGENCE_BOUND
+    assert np.all(np.abs(run.x[:-1]) < bound) and len(run.t) == 31

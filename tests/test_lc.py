@@ -101,18 +101,21 @@ def test_jacobians_all_forms_with_limiters_active(case_name, ctrl):
     the saturation and the virtual impedance are active (i_max = 0.3, i_th = 0.15)."""
     case = gf.load_case(case_name)
     rng = np.random.default_rng(7)
-    combos = [("lc", lim) for lim in LIMITERS[ctrl]]
-    if ctrl != "ph15":
-        combos.append(("ideal", "virtual-impedance"))
-    for fid, lim in combos:
-        s = gf.System(case, ctrl, params={"limiter": lim, "i_max": 0.3, "i_th": 0.15}, fidelity=fid)
+    combos = [("lc", lim, 0.0) for lim in LIMITERS[ctrl]]
+    if ctrl != "ph15":  # the virtual impedance on the instantaneous and on the low-passed current
+        combos += [("ideal", "virtual-impedance", 0.0), ("ideal", "virtual-impedance", 0.01),
+                   ("lc", "saturation+virtual-impedance", 0.01)]
+    for fid, lim, tau_vi in combos:
+        s = gf.System(case, ctrl, params={"limiter": lim, "i_max": 0.3, "i_th": 0.15, "tau_vi": tau_vi},
+                      fidelity=fid)
+        assert any(n.endswith(".ivi_d") for n in s.state_names) == (tau_vi > 0)
         x = s.x0 * (1 + 0.2 * rng.standard_normal(s.nx)) + 0.05 * rng.standard_normal(s.nx)
         sig = s.signals(np.zeros(1), x[None])[0]
         if "saturation" in lim:
             assert sig[9].max() > 0  # saturation active somewhere
         if "virtual" in lim:
             assert sig[10].max() > 0
-        assert rel_err(s.jac_ode(0.0, x), fd_jac(lambda y, s=s: s.rhs(0.0, y), x)) < 1e-7, (fid, lim)
+        assert rel_err(s.jac_ode(0.0, x), fd_jac(lambda y, s=s: s.rhs(0.0, y), x)) < 1e-7, (fid, lim, tau_vi)
         f = DaeForm(s)
         z = s.dae_state(0.0, x)
         assert rel_err(f.jacobian(0.0, z).toarray(), fd_jac(lambda y, f=f: f.residual(0.0, y), z)) < 1e-7
@@ -151,6 +154,38 @@ def test_bus_fault_limited_lc(mv, ctrl):
     assert ratio.max() > 2.0  # a bolted fault without limiter: several times the rating
     assert set(free.meta["overcurrent"]) <= set(mv.converters.names) and free.meta["overcurrent"]
     assert "overcurrent" in free.summary()
+
+
+def test_filtered_virtual_impedance_rides_through_on_the_dynamic_network():
+    """mesh(30) with cable charging on the dynamic network, lc, saturation + virtual impedance acting
+    on the output current low-passed with tau_vi = 10 ms: after a near-bolted 150 ms fault every
+    converter leaves saturation and its port voltage returns to the pre-fault value.  (On the
+    instantaneous current, tau_vi = 0, the same case stays saturated at the end: README, known
+    problems.)"""
+    case = gf.load_case("mesh", n=30, seed=0, c_nf_per_km=273)
+    xy = np.asarray(case.meta["xy_km"], float)
+    bus = case.buses.names[int(np.argmin(((xy - xy.mean(axis=0)) ** 2).sum(axis=1)))]
+    run = gf.simulate(case, "dvoc", {"limiter": "saturation+virtual-impedance", "tau_vi": 0.01},
+                      network="dynamic", fidelity="lc", solver="rodas4", rtol=1e-4, atol=1e-6, t_end=1.0,
+                      dt_out=1e-3, events=[ev.BusFault(0.2, bus, r=1e-3, x=1e-3, duration=0.15)])
+    assert run.status == "complete"
+    t = run.t
+    during = (t > 0.25) & (t < 0.35)
+    assert run.signal("z_vi")[during].max() > 0.1  # the limiter acted during the fault
+    assert run.signal("sat")[-1].max() == 0.0
+    v = run.signal("v")
+    assert np.max(np.abs(v[-1] - v[0])) < 0.01
+
+
+def test_layout_parameters_cannot_change_in_place(smib):
+    s = gf.System(smib, "dvoc", params={"limiter": "saturation+virtual-impedance"}, fidelity="lc")
+    P = s.P.copy()
+    P[:, gf.inner.ICOL0 + gf.inner.I_TAUI] = 0.01  # would add the filter states
+    with pytest.raises(InputError, match="state layout"):
+        s.set_params(P)
+    P = s.P.copy()
+    P[:, gf.inner.ICOL0 + gf.inner.I_KVI] *= 2  # a value: fine
+    s.set_params(P)
 
 
 def test_ideal_virtual_impedance_settles_within_limit(mv):
