@@ -69,23 +69,23 @@ elif _PRE_NS.numba_cache_dir != "platform":
 
 import contextlib  # noqa: E402
 import importlib  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
 import shutil  # noqa: E402
 import subprocess  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-import numba  # noqa: E402
 import numpy as np  # noqa: E402
-import scipy  # noqa: E402
 import scipy.sparse.linalg as spla  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 import gridforming as gf  # noqa: E402
 from gridforming.network.ybus import build_augmented, load_admittance  # noqa: E402
 from gridforming.system import _ports, system_rhs  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # studies/, also when this file is loaded by path
+import _bench_common as bc  # noqa: E402
+from _bench_common import fmt, pf  # noqa: E402
 
 # the module (the package attribute ``gridforming.simulate`` is the function)
 gf_simulate = importlib.import_module("gridforming.simulate")
@@ -111,48 +111,6 @@ for _ in range(3):
     t = time.perf_counter(); AlgebraicNetwork(c, st); ts.append(time.perf_counter() - t)
 print(min(ts), max(ts))
 """
-
-
-# ---------------------------------------------------------------------------
-# machine load
-# ---------------------------------------------------------------------------
-
-
-class CpuMonitor:
-    """Average number of cores kept busy by *other* processes over an interval (Linux /proc/stat)."""
-
-    def __init__(self):
-        self.clk = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
-        self.start()
-
-    @staticmethod
-    def _busy_jiffies():
-        try:
-            with open("/proc/stat") as fh:
-                f = [int(v) for v in fh.readline().split()[1:]]
-        except (OSError, ValueError):
-            return None
-        # user nice system idle iowait irq softirq steal ...
-        return f[0] + f[1] + f[2] + f[5] + f[6] + (f[7] if len(f) > 7 else 0)
-
-    @staticmethod
-    def _own_cpu():
-        t = os.times()
-        return t.user + t.system + t.children_user + t.children_system
-
-    def start(self):
-        self.w0 = time.perf_counter()
-        self.b0 = self._busy_jiffies()
-        self.o0 = self._own_cpu()
-
-    def other_cores(self) -> float | None:
-        b1 = self._busy_jiffies()
-        wall = time.perf_counter() - self.w0
-        if b1 is None or self.b0 is None or wall < 0.05:
-            return None
-        busy = (b1 - self.b0) / self.clk
-        own = self._own_cpu() - self.o0
-        return max(0.0, (busy - own) / wall)
 
 
 # ---------------------------------------------------------------------------
@@ -373,40 +331,9 @@ class NumpyBaseline:
 # ---------------------------------------------------------------------------
 
 
-def best_of(fn, repeats: int, below: float, min_time: float = 0.0, max_runs: int = 30):
-    """Best total of ``fn`` runs: one run if it took >= ``below`` s, else ``repeats`` runs, and more
-    (up to ``max_runs``) until ``min_time`` s were spent (very short runs are the noisiest)."""
-    t0 = time.perf_counter()
-    outs = [fn()]
-    if outs[0]["total"] < below:
-        while len(outs) < repeats or (time.perf_counter() - t0 < min_time and len(outs) < max_runs):
-            outs.append(fn())
-    best = min(outs, key=lambda o: o["total"])
-    tot = [o["total"] for o in outs]
-    best["repeats"] = len(outs)
-    best["spread"] = (max(tot) / min(tot) - 1.0) if len(tot) > 1 else 0.0
-    return best
-
-
-def time_calls(fn, target_s=0.15, repeats=7):
-    """Best time of one call of ``fn`` (s) over ``repeats`` batches of ~target_s."""
-    fn()
-    t0 = time.perf_counter()
-    fn()
-    one = max(time.perf_counter() - t0, 1e-7)
-    n = max(5, int(target_s / one))
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / n)
-    return best, n
-
-
 def max_diff(ta, Xa, tb, Xb) -> float:
     """max |Xa - Xb| over the common output times."""
-    _, ia, ib = np.intersect1d(np.round(ta, 10), np.round(tb, 10), return_indices=True)
+    ia, ib = bc.common_samples(ta, tb)
     if not len(ia):
         return float("nan")
     return float(np.max(np.abs(Xa[ia] - Xb[ib])))
@@ -419,39 +346,14 @@ def rhs_timing(case, ctrl: str) -> dict:
     x = s.x0.copy()
     dx = np.zeros_like(x)
     arr, sa, buf = s.net.arrays, s.sa, s.buf
-    t_rhs, ncalls = time_calls(lambda: system_rhs(0.0, x, dx, arr, sa, buf))
-    t_net, _ = time_calls(lambda: _ports(0.0, x, arr, sa, buf))
+    t_rhs, ncalls = bc.time_calls(lambda: system_rhs(0.0, x, dx, arr, sa, buf))
+    t_net, _ = bc.time_calls(lambda: _ports(0.0, x, arr, sa, buf))
     base = NumpyBaseline(case, ctrl, s.P)
     fb = base.rhs(base.factorize(1.0))
-    t_np, _ = time_calls(lambda: fb(0.0, x))
+    t_np, _ = bc.time_calls(lambda: fb(0.0, x))
     return {"N": n, "ns_per_conv": t_rhs / n * 1e9, "calls_per_batch": ncalls,
             "network_part_ns_per_conv": t_net / n * 1e9,
             "numpy_baseline_ns_per_conv": t_np / n * 1e9, "lu_nnz": int(s.net.nnz_lu)}
-
-
-def machine_info() -> dict:
-    model = platform.processor() or ""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except AttributeError:
-        usable = os.cpu_count()
-    return {"cpu_count": os.cpu_count(), "cpus_usable": usable, "cpu_model": model,
-            "python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
-            "numba": numba.__version__, "gridforming": gf.__version__,
-            "platform": platform.platform(), "loadavg_start": list(os.getloadavg()),
-            "blas_threads": {v: os.environ.get(v, "(unset)") for v in _BLAS_VARS},
-            "numba_cache_dir": os.environ.get("NUMBA_CACHE_DIR", "(unset: next to the sources)"),
-            "platform_files_mtime": {str(f.relative_to(REPO)): time.strftime(
-                "%Y-%m-%d %H:%M:%S", time.localtime(f.stat().st_mtime))
-                for f in sorted((REPO / "gridforming").rglob("*.py"))}}
 
 
 def compile_times(timeout=600) -> dict:
@@ -498,21 +400,6 @@ def blas_check(n: int, timeout=600) -> dict:
         except ValueError:
             out[key] = {"error": (r.stderr or r.stdout)[-300:]}
     return out
-
-
-def fmt(x, nd=3):
-    if x is None or (isinstance(x, float) and not np.isfinite(x)):
-        return "-"
-    if isinstance(x, str):
-        return x
-    ax = abs(x)
-    if ax != 0 and (ax < 1e-3 or ax >= 1e5):
-        return f"{x:.2e}"
-    return f"{x:.{nd}g}" if ax < 1 else f"{x:.{nd + 1}g}"
-
-
-def pf(ok: bool) -> str:
-    return "PASS" if ok else "MISS"
 
 
 # ---------------------------------------------------------------------------
@@ -566,8 +453,8 @@ def parse_args(argv=None):
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    mon_all = CpuMonitor()
-    info = machine_info()
+    mon_all = bc.CpuMonitor()
+    info = bc.machine_info(_BLAS_VARS, REPO)
     print("== gridforming engine benchmark ==")
     print(f"machine: {info['cpu_count']} CPUs ({info['cpus_usable']} usable), {info['cpu_model']}; "
           f"python {info['python']}, numpy {info['numpy']}, scipy {info['scipy']}, "
@@ -603,10 +490,10 @@ def main(argv=None) -> int:
         t_case = time.perf_counter() - t0
         cases[n] = case
         for ctrl in args.controllers:
-            mon = CpuMonitor()
+            mon = bc.CpuMonitor()
             row = {"N": n, "controller": ctrl, "case_build_s": t_case}
-            a = best_of(lambda case=case, ctrl=ctrl: run_platform(case, ctrl, "dopri5", args),
-                        args.repeats, args.repeat_below, args.min_repeat_time)
+            a = bc.best_of(lambda case=case, ctrl=ctrl: run_platform(case, ctrl, "dopri5", args),
+                           args.repeats, args.repeat_below, args.min_repeat_time)
             run_a = a.pop("run")
             if run_a.status != "complete":
                 raise RuntimeError(f"platform run failed: {run_a.message}")
@@ -625,17 +512,17 @@ def main(argv=None) -> int:
                 fb = base.rhs(base.factorize(1.0))(0.0, xp)
                 row["rhs_check_maxabs"] = float(np.max(np.abs(fa - fb)))
                 row["rhs_scale"] = float(np.max(np.abs(fa)))
-                b = best_of(lambda base=base, run_a=run_a: base.run(run_a.t, args.t_end, args.t_event,
-                                                                      args.load_scale, args.rtol,
-                                                                      args.atol),
-                            args.repeats, args.repeat_below, args.min_repeat_time)
+                b = bc.best_of(lambda base=base, run_a=run_a: base.run(run_a.t, args.t_end, args.t_event,
+                                                                         args.load_scale, args.rtol,
+                                                                         args.atol),
+                               args.repeats, args.repeat_below, args.min_repeat_time)
                 Xb = b.pop("x")
                 row["b"] = b
                 row["diff_ab"] = max_diff(run_a.t, run_a.x, run_a.t[:len(Xb)], Xb)
             # (c)
             if n <= args.bdf_max_n:
-                c = best_of(lambda case=case, ctrl=ctrl: run_platform(case, ctrl, "bdf", args),
-                            args.repeats, args.repeat_below, args.min_repeat_time)
+                c = bc.best_of(lambda case=case, ctrl=ctrl: run_platform(case, ctrl, "bdf", args),
+                               args.repeats, args.repeat_below, args.min_repeat_time)
                 run_c = c.pop("run")
                 row["c"] = c
                 row["diff_ac"] = max_diff(run_a.t, run_a.x, run_c.t, run_c.x)
@@ -646,8 +533,8 @@ def main(argv=None) -> int:
                                     "step; the platform refuses the dense Kron map above 4000 converters)")
             # (d) the platform's compiled stiff solver on the sparse DAE form
             if not args.no_rodas:
-                d = best_of(lambda case=case, ctrl=ctrl: run_platform(case, ctrl, "rodas4", args),
-                            args.repeats, args.repeat_below, args.min_repeat_time)
+                d = bc.best_of(lambda case=case, ctrl=ctrl: run_platform(case, ctrl, "rodas4", args),
+                               args.repeats, args.repeat_below, args.min_repeat_time)
                 run_d = d.pop("run")
                 row["d"] = d
                 row["diff_ad"] = max_diff(run_a.t, run_a.x, run_d.t, run_d.x)
@@ -663,27 +550,15 @@ def main(argv=None) -> int:
     comp = None if args.no_compile else compile_times()
     blas = blas_check(max(args.sizes)) if args.blas_check else None
     other = mon_all.other_cores()
-    result = {"machine": info, "args": {k: (str(v) if isinstance(v, Path) else v)
-                                        for k, v in vars(args).items()},
+    result = {"machine": info, "args": bc.args_dict(args),
               "rows": rows, "rhs": rhs, "compile": comp, "blas_check": blas,
               "other_cores_busy_overall": other, "loadavg_end": list(os.getloadavg())}
     result["targets"] = _targets(rows, rhs, args.t_end)
     text = report(result)
     print()
     print(text)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "bench_engine.json").write_text(json.dumps(result, indent=2, default=_jsonable))
-    (args.out / "bench_engine.md").write_text(markdown(result, text))
-    print(f"\nwritten: {args.out / 'bench_engine.json'}, {args.out / 'bench_engine.md'}")
+    bc.write_results(args.out, "bench_engine", result, markdown(result, text))
     return 0
-
-
-def _jsonable(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
 
 
 def _print_row_progress(row, args):
@@ -746,13 +621,7 @@ def _table(result):
 
 
 def report(result) -> str:
-    head, body = _table(result)
-    w = [max(len(h), *(len(row[j]) for row in body)) for j, h in enumerate(head)]
-    lines = ["  ".join(h.rjust(w[j]) for j, h in enumerate(head))]
-    lines.append("  ".join("-" * x for x in w))
-    lines += ["  ".join(c.rjust(w[j]) for j, c in enumerate(row)) for row in body]
-    lines += _notes(result)
-    return "\n".join(lines)
+    return "\n".join(bc.text_table(*_table(result)) + _notes(result))
 
 
 def _notes(result) -> list[str]:
@@ -827,17 +696,10 @@ def _notes(result) -> list[str]:
 
 
 def markdown(result, text) -> str:
-    head, body = _table(result)
     m = result["machine"]
-    md = ["# Engine benchmark (studies/bench_engine.py)", "",
-          f"Machine: {m['cpu_count']} CPUs ({m['cpu_model']}), python {m['python']}, numpy {m['numpy']}, "
-          f"scipy {m['scipy']}, numba {m['numba']}, gridforming {m['gridforming']}; BLAS threads "
-          f"{m['blas_threads']}.", "",
-          "| " + " | ".join(h.replace("|", "\\|") for h in head) + " |",
-          "|" + "|".join("---:" for _ in head) + "|"]
-    md += ["| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in body]
-    md += ["", "```", *_notes(result), "```", "", "Full console output:", "", "```", text, "```", ""]
-    return "\n".join(md)
+    return bc.markdown_report(
+        "Engine benchmark (studies/bench_engine.py)",
+        f"{bc.machine_line(m)}; BLAS threads {m['blas_threads']}.", *_table(result), _notes(result), text)
 
 
 if __name__ == "__main__":

@@ -104,14 +104,11 @@ if _PRE_NS.blas_threads != "default":
 
 import contextlib  # noqa: E402
 import importlib  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
-import scipy  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
 import scipy.sparse.linalg as spla  # noqa: E402
 from scipy.integrate import BDF, Radau  # noqa: E402
@@ -136,6 +133,10 @@ from gridforming.solvers.rosenbrock import (  # noqa: E402
     _lu_solve,
 )
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # studies/, also when this file is loaded by path
+import _bench_common as bc  # noqa: E402
+from _bench_common import fmt, pf  # noqa: E402
+
 # the module (the package attribute ``gridforming.simulate`` is the function)
 gf_simulate = importlib.import_module("gridforming.simulate")
 
@@ -145,42 +146,6 @@ OUT_DIR = REPO / "data" / "results" / "bench_stiff"
 TARGET_SPEEDUP_N1000 = 10.0  # (a) at least 10x faster than the better scipy method at N = 1000
 TARGET_S_PER_S_N10000 = 2.0  # (a) at most 2 s wall per simulated second at N = 10000
 SCIPY_METHODS = {"Radau": Radau, "BDF": BDF}
-
-
-# ---------------------------------------------------------------------------
-# machine load (as studies/bench_engine.py)
-# ---------------------------------------------------------------------------
-
-
-class CpuMonitor:
-    """Average number of cores kept busy by *other* processes over an interval (Linux /proc/stat)."""
-
-    def __init__(self):
-        self.clk = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
-        self.w0 = time.perf_counter()
-        self.b0 = self._busy_jiffies()
-        self.o0 = self._own_cpu()
-
-    @staticmethod
-    def _busy_jiffies():
-        try:
-            with open("/proc/stat") as fh:
-                f = [int(v) for v in fh.readline().split()[1:]]
-        except (OSError, ValueError):
-            return None
-        return f[0] + f[1] + f[2] + f[5] + f[6] + (f[7] if len(f) > 7 else 0)
-
-    @staticmethod
-    def _own_cpu():
-        t = os.times()
-        return t.user + t.system + t.children_user + t.children_system
-
-    def other_cores(self) -> float | None:
-        b1 = self._busy_jiffies()
-        wall = time.perf_counter() - self.w0
-        if b1 is None or self.b0 is None or wall < 0.05:
-            return None
-        return max(0.0, ((b1 - self.b0) / self.clk - (self._own_cpu() - self.o0)) / wall)
 
 
 # ---------------------------------------------------------------------------
@@ -738,22 +703,6 @@ def _step_vector_ops(x, f0, K, fu, ft, mass, u, r, xn, err, tab, h, rtol, atol, 
     return np.sqrt(s2 / n)
 
 
-def time_calls(fn, target_s=0.2, repeats=5):
-    """Best time of one call of ``fn`` (s) over ``repeats`` batches of ~target_s."""
-    fn()
-    t0 = time.perf_counter()
-    fn()
-    one = max(time.perf_counter() - t0, 1e-7)
-    n = max(1, int(target_s / one))
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / n)
-    return best
-
-
 def kernel_profile(case, args, bus) -> dict:
     """Per-call times of Rodas4's parts on the fault-on form at a perturbed fault-on state."""
     system = make_system(case, args)
@@ -776,9 +725,11 @@ def kernel_profile(case, args, bus) -> dict:
     # each kernel called from Python with its arguments, less the cost of the same call of a no-op
     # (argument unboxing, ~7 us for the form's argument tuple: inside the compiled loop there is none)
 
+    def best(f):  # best time of one call over 5 batches of ~0.2 s
+        return bc.time_calls(f, target_s=0.2, repeats=5, min_n=1)[0]
+
     def timed(fn, *a):
-        return max(time_calls(lambda: fn(*a)) - time_calls(lambda: _noop(*a)), 0.0), time_calls(
-            lambda: _noop(*a))
+        return max(best(lambda: fn(*a)) - best(lambda: _noop(*a)), 0.0), best(lambda: _noop(*a))
 
     t_rhs, ovh = timed(dyn_kernel, 0.3, z, dz, args_)
     t_jac, _ = timed(dyn_jac_kernel, 0.3, z, vals, args_)
@@ -834,24 +785,12 @@ def max_diff(a: dict, ref: dict | None):
     """(max |z - z_ref| over the common output times and all states, index of the state)."""
     if ref is None or not len(a["T"]):
         return None, None
-    _, ia, ib = np.intersect1d(np.round(a["T"], 10), np.round(ref["T"], 10), return_indices=True)
+    ia, ib = bc.common_samples(a["T"], ref["T"])
     if not len(ia):
         return None, None
     D = np.abs(a["X"][ia] - ref["X"][ib])
     j = int(np.argmax(np.max(D, axis=0)))
     return float(D[:, j].max()), j
-
-
-def best_of(fn, repeats: int, below: float):
-    outs = [fn()]
-    if outs[0]["total"] < below:
-        while len(outs) < repeats:
-            outs.append(fn())
-    best = min(outs, key=lambda o: o["total"])
-    tot = [o["total"] for o in outs]
-    best["repeats"] = len(outs)
-    best["spread"] = (max(tot) / min(tot) - 1.0) if len(tot) > 1 else 0.0
-    return best
 
 
 def summarize(r: dict, obs: Observables, ref: dict | None, names) -> dict:
@@ -864,34 +803,6 @@ def summarize(r: dict, obs: Observables, ref: dict | None, names) -> dict:
     out["recovered"] = (recovered(r["sig0"], r["sig1"]) if r["status"] == "complete"
                         and "sig0" in r else False)
     return out
-
-
-def fmt(x, nd=3):
-    if x is None or (isinstance(x, float) and not np.isfinite(x)):
-        return "-"
-    if isinstance(x, str):
-        return x
-    ax = abs(x)
-    if ax != 0 and (ax < 1e-3 or ax >= 1e5):
-        return f"{x:.2e}"
-    return f"{x:.{nd}g}" if ax < 1 else f"{x:.{nd + 1}g}"
-
-
-def machine_info() -> dict:
-    model = platform.processor() or ""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return {"cpu_count": os.cpu_count(), "cpu_model": model, "python": platform.python_version(),
-            "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba.__version__,
-            "gridforming": gf.__version__, "platform": platform.platform(),
-            "loadavg_start": list(os.getloadavg()),
-            "blas_threads": {v: os.environ.get(v, "(unset)") for v in _BLAS_VARS}}
 
 
 # ---------------------------------------------------------------------------
@@ -972,8 +883,8 @@ def estimate(hist: list, n_states: int):
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    mon_all = CpuMonitor()
-    info = machine_info()
+    mon_all = bc.CpuMonitor()
+    info = bc.machine_info(_BLAS_VARS)
     print("== gridforming stiff benchmark (dynamic network, lc converters, bus fault) ==")
     print(f"machine: {info['cpu_count']} CPUs, {info['cpu_model']}; python {info['python']}, numpy "
           f"{info['numpy']}, scipy {info['scipy']}, numba {info['numba']}, "
@@ -1000,7 +911,7 @@ def main(argv=None) -> int:
     rows, blocks, notes_run = [], [], []
     hist = {m: [] for m in args.scipy}
     for n in args.sizes:
-        mon = CpuMonitor()
+        mon = bc.CpuMonitor()
         t0 = time.perf_counter()
         case = build_case(n, args)
         t_case = time.perf_counter() - t0
@@ -1023,8 +934,8 @@ def main(argv=None) -> int:
                  "ODE with the algebraic node voltages eliminated"))
         sys.stdout.flush()
         # (a)
-        a = best_of(lambda case=case, bus=bus: run_rodas(case, args, bus, args.rtol, args.atol),
-                    args.repeats, args.repeat_below)
+        a = bc.best_of(lambda case=case, bus=bus: run_rodas(case, args, bus, args.rtol, args.atol),
+                       args.repeats, args.repeat_below)
         print(f"  rodas4   {a['total']:.3g} s e2e, {a['integrate']:.3g} s integration, {a['steps']} steps "
               f"({a['status']})")
         sys.stdout.flush()
@@ -1108,26 +1019,15 @@ def main(argv=None) -> int:
             r["ratio_total"] = best_t["total"] / r["total"]
             r["ratio_vs"] = best_i["method"]
     result = {"machine": info,
-              "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
+              "args": bc.args_dict(args),
               "warmup_s": warm, "blocks": blocks, "rows": rows, "notes_run": notes_run,
               "other_cores_busy_overall": mon_all.other_cores(), "loadavg_end": list(os.getloadavg())}
     result["targets"] = targets(result)
     text = report(result)
     print()
     print(text)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "bench_stiff.json").write_text(json.dumps(result, indent=2, default=_jsonable))
-    (args.out / "bench_stiff.md").write_text(markdown(result, text))
-    print(f"\nwritten: {args.out / 'bench_stiff.json'}, {args.out / 'bench_stiff.md'}")
+    bc.write_results(args.out, "bench_stiff", result, markdown(result, text))
     return 0
-
-
-def _jsonable(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
 
 
 def targets(result) -> list:
@@ -1187,12 +1087,7 @@ def _table(result):
 
 
 def report(result) -> str:
-    head, body = _table(result)
-    w = [max(len(h), *(len(row[j]) for row in body)) for j, h in enumerate(head)]
-    lines = ["  ".join(h.rjust(w[j]) for j, h in enumerate(head)), "  ".join("-" * x for x in w)]
-    lines += ["  ".join(c.rjust(w[j]) for j, c in enumerate(row)) for row in body]
-    lines += _notes(result)
-    return "\n".join(lines)
+    return "\n".join(bc.text_table(*_table(result)) + _notes(result))
 
 
 def _notes(result) -> list[str]:
@@ -1278,7 +1173,7 @@ def _notes(result) -> list[str]:
                      f"({100 * r['scipy_rest_s'] / max(tot, 1e-12):.0f} %)")
     L += ["", "targets:"]
     for t in result["targets"]:
-        L.append(f"  {'PASS' if t['ok'] else 'MISS'}  {t['target']}: measured {fmt(t['value'])} {t['unit']} "
+        L.append(f"  {pf(t['ok'])}  {t['target']}: measured {fmt(t['value'])} {t['unit']} "
                  f"{t['note']}".rstrip())
     other = result.get("other_cores_busy_overall")
     if other is not None:
@@ -1290,16 +1185,8 @@ def _notes(result) -> list[str]:
 
 
 def markdown(result, text) -> str:
-    head, body = _table(result)
-    m = result["machine"]
-    md = ["# Stiff benchmark (studies/bench_stiff.py)", "",
-          f"Machine: {m['cpu_count']} CPUs ({m['cpu_model']}), python {m['python']}, numpy {m['numpy']}, "
-          f"scipy {m['scipy']}, numba {m['numba']}, gridforming {m['gridforming']}.", "",
-          "| " + " | ".join(h.replace("|", "\\|") for h in head) + " |",
-          "|" + "|".join("---:" for _ in head) + "|"]
-    md += ["| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in body]
-    md += ["", "```", *_notes(result), "```", "", "Full console output:", "", "```", text, "```", ""]
-    return "\n".join(md)
+    return bc.markdown_report("Stiff benchmark (studies/bench_stiff.py)",
+                              f"{bc.machine_line(result['machine'])}.", *_table(result), _notes(result), text)
 
 
 if __name__ == "__main__":

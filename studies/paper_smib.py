@@ -52,6 +52,9 @@ from gridforming.analysis import (
     winding_check,
 )
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # studies/, also when this file is loaded by path
+from _smib_common import figures_and_timing, h_increase, jsonable, simulate_retrying, table_row  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = ROOT / "data" / "results" / "paper_smib"
 
@@ -91,22 +94,6 @@ def _key(a: float) -> str:
     return f"{float(a):.6g}"
 
 
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.bool_ | bool):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.floating | float):
-        return float(obj) if np.isfinite(obj) else None
-    return obj
-
-
 def _points(model: SMIBEnergy, pts) -> list[dict]:
     """Census points of a kV model as JSON rows."""
     return [{"v_kV": [float(p.v[0]), float(p.v[1])], "kind": p.kind,
@@ -129,16 +116,9 @@ def _kinds(pts) -> list[str]:
 
 
 def _h_monotone(run) -> float:
-    """Largest increase of H between consecutive samples inside event-free pieces, / max H."""
-    H = run.signal("H", run.converters[0])
-    t = run.t
-    cuts = [0.0] + sorted({float(e["t"]) for e in run.events}) + [float(t[-1])]
-    worst = -np.inf
-    for a, b in zip(cuts[:-1], cuts[1:]):
-        sel = (t > a + 1e-9) & (t < b - 1e-9)
-        if np.count_nonzero(sel) > 1:
-            worst = max(worst, float(np.max(np.diff(H[sel]))))
-    return worst / max(float(np.max(H)), 1e-300)
+    """Largest increase of H between consecutive samples inside event-free pieces (open intervals
+    between the events), / max H."""
+    return h_increase(run, interior=True)[1]
 
 
 def _at(run, t: float, sig: str, unit: str = "phys") -> float:
@@ -250,14 +230,7 @@ class _Engine:
             p["alpha_kVMW"] = alpha_kVMW
         kw = {"t_end": t_end, "events": list(events), "x0": x0, "rtol": RTOL, "atol": ATOL,
               "out": str(self.h5), "run_id": run_id, "progress": False}
-        try:
-            r = gf.simulate(self.case, "ph-lvoc", p, **kw)
-        except ReferenceError as exc:
-            # numba's on-disk cache of dopri5_integrate (a dispatcher argument, pickled by value
-            # in the cache key) can fail to re-save its index after compiling; the compiled
-            # overload is already registered, so one retry runs it (see REPORT.md, engine notes)
-            self.cache_errors.append(f"{run_id}: {exc}")
-            r = gf.simulate(self.case, "ph-lvoc", p, **kw)
+        r = simulate_retrying(self.cache_errors, self.case, "ph-lvoc", p, **kw)
         self.runs[run_id] = r
         return r
 
@@ -580,9 +553,9 @@ def run_study(out_dir, quick: bool = False) -> dict:
     s["timing"] = timing
     s["claims"] = _claims(s)
     s["numbers"] = _numbers(s)
-    (out / "summary.json").write_text(json.dumps(_jsonable(s), indent=1))
+    (out / "summary.json").write_text(json.dumps(jsonable(s), indent=1))
     (out / "REPORT.md").write_text(_report(s))
-    return _jsonable(s)
+    return jsonable(s)
 
 
 # --------------------------------------------------------------------------- report
@@ -835,8 +808,7 @@ def _report(s: dict) -> str:
     w("| quantity | paper | reproduced | match | tolerance | note |")
     w("|---|---|---|---|---|---|")
     for r in s["numbers"]:
-        cells = [r["quantity"], r["paper"], r["reproduced"], r["match"], r["tolerance"], r["note"]]
-        w("| " + " | ".join(x.replace("|", "\\|") for x in cells) + " |")
+        w(table_row([r["quantity"], r["paper"], r["reproduced"], r["match"], r["tolerance"], r["note"]]))
     w("\nTolerances: half a unit of the paper's last printed digit (three decimals in kV, four in"
       " α_cr); 20 % for the 'approximately 0.15 Hz' peak. The low power-flow root is"
       f" v_l = {_cfmt(s['v_l_kV'], 5)} kV: **the paper's Re v_l = 0.002 is flagged** (0.00255"
@@ -845,8 +817,7 @@ def _report(s: dict) -> str:
     w("| # | claim of the paper | verdict | evidence |")
     w("|---|---|---|---|")
     for j, c in enumerate(s["claims"], 1):
-        cells = [str(j), c["claim"], c["verdict"], c["evidence"]]
-        w("| " + " | ".join(x.replace("|", "\\|") for x in cells) + " |")
+        w(table_row([str(j), c["claim"], c["verdict"], c["evidence"]]))
     w("\n## Stationary points (exact census, kV)\n")
     for a in (ALPHA_DESIGN, ALPHA_SUPER):
         wc = s["winding_check"][_key(a)]
@@ -878,12 +849,7 @@ def _report(s: dict) -> str:
         w("## Engine notes\n")
         w("numba cache errors caught and retried once (see the study's `_Engine.run`):"
           f" {s['engine_numba_cache_errors']}\n")
-    w("## Figures\n")
-    for name, f in s["figures"].items():
-        w(f"![{name}]({f})\n")
-    w("## Timing\n")
-    w(", ".join(f"{k} {v:.1f} s" for k, v in s["timing"].items()) + "\n")
-    return "\n".join(L) + "\n"
+    return "\n".join(L + figures_and_timing(s)) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:

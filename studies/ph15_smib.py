@@ -75,6 +75,9 @@ import gridforming as gf
 from gridforming import inner as gf_inner
 from gridforming.controllers import ph15 as ph15_mod
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # studies/, also when this file is loaded by path
+from _smib_common import cell, figures_and_timing, h_increase, jsonable, simulate_retrying  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = ROOT / "data" / "results" / "ph15_smib"
 
@@ -224,38 +227,6 @@ class ClosedForm:
 
 
 # --------------------------------------------------------------------------- helpers
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.bool_ | bool):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.floating | float):
-        return float(obj) if np.isfinite(obj) else None
-    return obj
-
-
-def h_increase(run) -> tuple[float, float]:
-    """(largest increase of H between consecutive samples inside event-free pieces, the same / max H).
-
-    A piece is [t_event, t_next_event): its first sample is the state right after the event (the
-    states are continuous; H jumps only where an event changes v_ref, which is at a piece's end)."""
-    H = run.signal("H", run.converters[0])
-    t = run.t
-    cuts = [0.0] + sorted({float(e["t"]) for e in run.events}) + [float(t[-1]) + 1.0]
-    worst = -np.inf
-    for a, b in zip(cuts[:-1], cuts[1:]):
-        sel = (t >= a - 1e-12) & (t < b - 1e-12)
-        if np.count_nonzero(sel) > 1:
-            worst = max(worst, float(np.max(np.diff(H[sel]))))
-    return worst, worst / max(float(np.max(H)), 1e-300)
-
-
 def _at(run, t: float, sig: str, unit: str = "pu") -> float:
     j = min(int(np.searchsorted(run.t, t - 1e-12)), len(run.t) - 1)
     return float(run.signal(sig, CONV, unit=unit)[j])
@@ -305,11 +276,7 @@ class Engine:
         kw = {"t_end": t_end, "events": list(events), "x0": x0, "rtol": RTOL, "atol": ATOL,
               "solver": self.solver, "run_id": run_id, "progress": False, "dt_out": dt_out,
               **_fid_kw(self.fidelity)}
-        try:
-            return gf.simulate(self.case, "ph15", prm, **kw)
-        except ReferenceError as exc:  # numba on-disk cache index (see studies/paper_smib.py)
-            self.cache_errors.append(f"{run_id}: {exc}")
-            return gf.simulate(self.case, "ph15", prm, **kw)
+        return simulate_retrying(self.cache_errors, self.case, "ph15", prm, **kw)
 
 
 def _after_mask(t: np.ndarray, ev_t: list[float]) -> np.ndarray:
@@ -649,7 +616,7 @@ def run_study(out_dir, quick: bool = False, fidelity: str = "ideal") -> dict:
     s["figures"] = figs
     s["engine_numba_cache_errors"] = eng.cache_errors
     s["timing"]["total_s"] = time.perf_counter() - wall0
-    s = _jsonable(s)
+    s = jsonable(s)
     (out / "summary.json").write_text(json.dumps(s, indent=1))
     (out / "REPORT.md").write_text(report(s))
     return s
@@ -687,7 +654,7 @@ def run_both(out_dir, quick: bool = False) -> dict:
                         for fid, sub in subs.items()},
          "comparison": comparison(subs["ideal"], subs["lc"]),
          "timing": {"total_s": time.perf_counter() - wall0}}
-    s = _jsonable(s)
+    s = jsonable(s)
     (out / "summary.json").write_text(json.dumps(s, indent=1))
     (out / "REPORT.md").write_text(report_both(s, subs))
     s["runs"] = subs
@@ -697,11 +664,6 @@ def run_both(out_dir, quick: bool = False) -> dict:
 # --------------------------------------------------------------------------- report
 def _f(x, fmt="{:.4f}") -> str:
     return "—" if x is None else fmt.format(x)
-
-
-def _cell(x: str) -> str:
-    """A markdown table cell (pipes escaped)."""
-    return x.replace("|", "\\|")
 
 
 def _hyst_verdict(vd: dict) -> str:
@@ -813,12 +775,12 @@ def report(s: dict) -> str:
             ("H_C never increases between events (boundary layer: dH_C/dt ≤ 0 for the ideal law)",
              "H_C_nonincreasing_boundary"))
     for claim, key in rows:
-        w(f"| {_cell(claim)} | {_yes(vd[key])} | {_cell(vd[key + '_evidence'])} |")
+        w(f"| {cell(claim)} | {_yes(vd[key])} | {cell(vd[key + '_evidence'])} |")
     w(f"| H_C non-increasing with the hysteresis relay (not claimed: only while S_Q z ≤ 0) |"
       f" {'yes' if vd['H_C_nonincreasing_hysteresis'] else 'no (as expected)'} | worst relative increase"
       f" {_f(vd['H_C_hysteresis_worst_rel_increase'], '{:.2e}')} |")
     w(f"| hysteresis: P/\\|v\\|² = P_ref/v_ref² at settled checkpoints (P̃ = 0 steady state) | "
-      f"{_hyst_verdict(vd)} | {_cell(vd['P_over_v2_tracked_hysteresis_evidence'])} |")
+      f"{_hyst_verdict(vd)} | {cell(vd['P_over_v2_tracked_hysteresis_evidence'])} |")
     w("")
     w("## Results\n")
     w("Checkpoint t: the end of the plateau shown (for `p_step` and `fig5_steps` the end of the 2.5 MW"
@@ -945,25 +907,25 @@ def report(s: dict) -> str:
                  f" {SPIKE_WINDOW_S * 1e3:g} ms of an event ({hp[0]}, t = {hp[1]['t_event_s']:g} s),"
                  f" {hp[1]['H_max_window_pu'] / cf['H_C_at_offref_start_pu']:.2f} of H_C at the off-reference"
                  " start; the 1 ms samples miss that peak." if hp else ""))
-    off = res.get("q_step/boundary-offref")
-    if off:
-        c = off["checkpoints"][0]
-        w(f"- Started at {OFFREF_SCALE} v_ref, the amplitude slides to v_ref (|v| − v_ref ="
-          f" {c['v_minus_v_ref_pu']:.1e} pu at {c['t_s']:g} s) and Q settles at the network's"
-          f" {c['Q_Mvar']:.4f} Mvar although Q_ref = {c['Q_ref_Mvar']:g} Mvar.")
-    ps = res.get("p_step/boundary")
-    if ps:
-        c = ps["checkpoints"][0]
-        w(f"- P step: at the end of the 2.5 MW plateau P = {c['P_MW']:.5f} MW and Q = {c['Q_Mvar']:.4f}"
-          f" Mvar (Q_ref 0.5 Mvar unchanged): the P step moves Q to the network's value at v_ref"
-          f" ({c['Q_net_at_v_ref_Mvar']:.4f} Mvar).")
-    f5 = res.get("fig5_steps/boundary")
-    if f5:
-        c = f5["checkpoints"][0]
-        w(f"- Fig. 5 timing (1.5 s plateau ≈ {1.5 / cf['tau_P_s']['2.5MW']:.1f} τ_P): P reaches only"
-          f" {c['P_MW']:.4f} MW by 2.499 s; the peak |Δf| is {f5['peak_df_Hz']:.4f} Hz"
-          f" ({f5['peak_df_after_5ms_Hz']:.4f} Hz after the first 5 ms), about ξ3 ΔP̃/2π with ξ3 = 1.4"
-          " (the paper reports about 0.15 Hz for its PH-LVOC controller).")
+    # one observation per run, from its first checkpoint (r: the run's results, c: the checkpoint)
+    first_checkpoint = (
+        ("q_step/boundary-offref", lambda r, c: (
+            f"- Started at {OFFREF_SCALE} v_ref, the amplitude slides to v_ref (|v| − v_ref ="
+            f" {c['v_minus_v_ref_pu']:.1e} pu at {c['t_s']:g} s) and Q settles at the network's"
+            f" {c['Q_Mvar']:.4f} Mvar although Q_ref = {c['Q_ref_Mvar']:g} Mvar.")),
+        ("p_step/boundary", lambda r, c: (
+            f"- P step: at the end of the 2.5 MW plateau P = {c['P_MW']:.5f} MW and Q = {c['Q_Mvar']:.4f}"
+            f" Mvar (Q_ref 0.5 Mvar unchanged): the P step moves Q to the network's value at v_ref"
+            f" ({c['Q_net_at_v_ref_Mvar']:.4f} Mvar).")),
+        ("fig5_steps/boundary", lambda r, c: (
+            f"- Fig. 5 timing (1.5 s plateau ≈ {1.5 / cf['tau_P_s']['2.5MW']:.1f} τ_P): P reaches only"
+            f" {c['P_MW']:.4f} MW by 2.499 s; the peak |Δf| is {r['peak_df_Hz']:.4f} Hz"
+            f" ({r['peak_df_after_5ms_Hz']:.4f} Hz after the first 5 ms), about ξ3 ΔP̃/2π with ξ3 = 1.4"
+            " (the paper reports about 0.15 Hz for its PH-LVOC controller).")),
+    )
+    for key, note in first_checkpoint:
+        if res.get(key):
+            w(note(res[key], res[key]["checkpoints"][0]))
     h1, hm = res.get("p_step/hysteresis+1"), res.get("p_step/hysteresis-1")
     if h1 and hm:
         a, b = h1["checkpoints"][0], hm["checkpoints"][0]
@@ -995,12 +957,8 @@ def report(s: dict) -> str:
       " round-off; therefore the hysteresis variants start decided (x0 with s_Q = ±1).")
     if s.get("engine_numba_cache_errors"):
         w(f"- numba cache errors caught and retried once: {s['engine_numba_cache_errors']}")
-    w("\n## Figures\n")
-    for name, fn in s["figures"].items():
-        w(f"![{name}]({fn})\n")
-    w("## Timing\n")
-    w(", ".join(f"{k} {v:.1f} s" for k, v in s["timing"].items()) + "\n")
-    return "\n".join(L) + "\n"
+    w("")
+    return "\n".join(L + figures_and_timing(s)) + "\n"
 
 
 def report_both(s: dict, subs: dict) -> str:
@@ -1041,7 +999,7 @@ def report_both(s: dict, subs: dict) -> str:
                      ("v_slides_to_v_ref_boundary", "|v| slides to v_ref (boundary layer)"),
                      ("H_C_nonincreasing_boundary", "H_C non-increasing (boundary layer; claimed for the"
                       " ideal law only)")):
-        w(f"| {_cell(lab)} | {_yes(fi['verdicts'][key])} | {_yes(fl['verdicts'][key])} |")
+        w(f"| {cell(lab)} | {_yes(fi['verdicts'][key])} | {_yes(fl['verdicts'][key])} |")
     w(f"| H_C: worst relative increase between 1 ms samples, runs from {OFFREF_SCALE} v_ref (tol"
       f" {TOL_H_REL:g} for the ideal law) | {_f(fi['verdicts']['H_C_offref_worst_rel_increase'], '{:.2e}')} |"
       f" {_f(fl['verdicts']['H_C_offref_worst_rel_increase'], '{:.2e}')} |")

@@ -16,6 +16,9 @@ A controller is one module that defines
   converters ``idx`` sharing the user ``values`` (validated with
   :func:`validated`), with their dispatch powers ``s_pu`` (pu on the rating)
   and voltages ``v``;
+* ``setpoint(row, *, P, Q, V, u) -> row``: the parameter row after a
+  set-point change (MODEL.md 5); :func:`reference_setpoint` makes the one
+  that only writes the P, Q and V reference columns;
 * compiled group kernels (``numba.njit(cache=True)``) over the converters
   ``idx`` with state offsets ``off``:
 
@@ -40,6 +43,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from ..errors import InputError
 
@@ -90,3 +95,21 @@ def param_table(params: tuple[Param, ...]) -> str:
     """A text table of declared parameters (for --help and docs)."""
     rows = [f"  {p.name:<12} [{p.unit}] default {p.default!s:<10} {p.doc}" for p in params]
     return "\n".join(rows)
+
+
+def reference_setpoint(c_p: int, c_q: int, c_v: int, doc: str):
+    """A controller's ``setpoint`` that writes the given P, Q and V into the columns ``c_p``,
+    ``c_q``, ``c_v`` of a copy of the row and leaves every other column (the gains) as it is
+    (MODEL.md 5: a set-point change moves the references only).  ``u`` (the measured voltage
+    behind the coupling impedance) is accepted for the common signature and not used.  ``doc``
+    becomes its docstring."""
+
+    def setpoint(row: np.ndarray, *, P=None, Q=None, V=None, u: complex = 0j) -> np.ndarray:
+        r = row.copy()
+        for col, val in ((c_p, P), (c_q, Q), (c_v, V)):
+            if val is not None:
+                r[col] = val
+        return r
+
+    setpoint.__doc__ = doc
+    return setpoint

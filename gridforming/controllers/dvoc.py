@@ -20,7 +20,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .base import Param, validated
+from .base import Param, reference_setpoint, validated
 
 NAME = "dvoc"
 STATES = ("v_d", "v_q")
@@ -135,13 +135,5 @@ def energy(idx, v, i, P, out):
         out[idx[n]] = np.nan
 
 
-def setpoint(row: np.ndarray, *, P=None, Q=None, V=None, u: complex = 0j) -> np.ndarray:
-    """New parameter row after a set-point change: p*, q*, v* (MODEL.md 5)."""
-    r = row.copy()
-    if P is not None:
-        r[C_P] = P
-    if Q is not None:
-        r[C_Q] = Q
-    if V is not None:
-        r[C_V] = V
-    return r
+setpoint = reference_setpoint(
+    C_P, C_Q, C_V, doc="New parameter row after a set-point change: p*, q*, v* (MODEL.md 5).")

@@ -144,7 +144,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .base import Param, validated
+from .base import Param, reference_setpoint, validated
 
 NAME = "ph15"
 STATES = ("v_d", "v_q", "s_Q")
@@ -204,16 +204,9 @@ def needs_adjoint(row: np.ndarray) -> bool:
     return False
 
 
-def setpoint(row: np.ndarray, *, P=None, Q=None, V=None, u: complex = 0j) -> np.ndarray:
-    """New parameter row after a set-point change: P_ref, Q_ref, v_ref (MODEL.md 5); gains unchanged."""
-    r = row.copy()
-    if P is not None:
-        r[C_P] = P
-    if Q is not None:
-        r[C_Q] = Q
-    if V is not None:
-        r[C_V] = V
-    return r
+setpoint = reference_setpoint(
+    C_P, C_Q, C_V,
+    doc="New parameter row after a set-point change: P_ref, Q_ref, v_ref (MODEL.md 5); gains unchanged.")
 
 
 # ---------------------------------------------------------------------------
