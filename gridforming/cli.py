@@ -76,7 +76,8 @@ def cmd_run(args) -> int:
     run = simulate(case, args.controller, glob, converter_params=per, t_end=args.t_end,
                    events=events, solver=args.solver, rtol=args.rtol, atol=args.atol,
                    dt_out=args.dt_out, out=args.out, run_id=args.run_id,
-                   progress=not args.quiet, network=args.network, fidelity=args.fidelity)
+                   progress=not args.quiet, network=args.network, fidelity=args.fidelity,
+                   solver_options={"jac_reuse": True} if args.jac_reuse else None)
     print(run.summary())
     print(f"saved run {run.run_id} to {args.out}")
     if args.plot_dir:
@@ -198,12 +199,16 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--t-end", type=float, required=True, help="simulated time in s")
     r.add_argument("--out", required=True, help="HDF5 file to append the run to")
     r.add_argument("--run-id", default=None)
-    r.add_argument("--solver", choices=SOLVERS, default="dopri5")
+    r.add_argument("--solver", choices=SOLVERS, default="dopri5",
+                   help="integrator (default %(default)s; stiff models: rodas4 or ros34pw2)")
+    r.add_argument("--jac-reuse", action="store_true",
+                   help="rodas4: keep the Jacobian and its LU while the step size is held")
     r.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (default %(default)s)")
     r.add_argument("--atol", type=float, default=1e-8, help="absolute tolerance (default %(default)s)")
     r.add_argument("--dt-out", type=float, default=None, help="output sampling in s (default 1 ms)")
     r.add_argument("--network", choices=("algebraic", "dynamic"), default="algebraic",
-                   help="network model (dynamic: RL lines and bus capacitances; needs --solver rodas4)")
+                   help="network model (dynamic: RL lines and bus capacitances; needs --solver rodas4 "
+                        "or ros34pw2)")
     r.add_argument("--fidelity", choices=("ideal", "lc"), default="ideal",
                    help="converter model: ideal (the outer loop's voltage behind z_c) or lc (LC filter, "
                         "cascaded PI loops; stiff: use --solver rodas4); inner parameters such as "

@@ -28,7 +28,7 @@ from .converter import conv_blocks, conv_rhs
 from .errors import InputError
 from .network.algebraic import source_voltages
 from .solvers.base import Problem
-from .solvers.rosenbrock import register_entry, rodas4_core
+from .solvers.rosenbrock import register_entry, ros_core
 
 DaeArrays = namedtuple("DaeArrays", [
     "nx", "nB", "Yp", "Yi", "Yx", "posA", "posB", "posC", "const_pos", "const_val",
@@ -229,7 +229,7 @@ class DaeForm(CompiledForm):
 def _rodas4_dae(args, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps, autonomous,
                 jac_reuse, mass, st, tab, counters):
     """Rodas4 bound to the DAE kernels (cached; see solvers.rosenbrock.register_entry)."""
-    return rodas4_core(dae_kernel, args, dae_jac_kernel, jargs, t0, t1, x0, t_out, X_out, rtol, atol,
+    return ros_core(dae_kernel, args, dae_jac_kernel, jargs, t0, t1, x0, t_out, X_out, rtol, atol,
                        h0, hmax, max_steps, autonomous, jac_reuse, mass, st, tab, counters)
 
 

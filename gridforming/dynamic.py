@@ -62,7 +62,7 @@ from .dae import CompiledForm
 from .errors import InputError
 from .network.algebraic import source_voltages
 from .results import SIGNAL_UNITS, SIGNALS
-from .solvers.rosenbrock import register_entry, rodas4_core
+from .solvers.rosenbrock import register_entry, ros_core
 from .system import _real_block, port_signals
 
 # endpoint kinds of a series element
@@ -478,7 +478,7 @@ class DynamicForm(CompiledForm):
 def _rodas4_dyn(args, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps, autonomous,
                 jac_reuse, mass, st, tab, counters):
     """Rodas4 bound to the dynamic-network kernels (cached; see solvers.rosenbrock.register_entry)."""
-    return rodas4_core(dyn_kernel, args, dyn_jac_kernel, jargs, t0, t1, x0, t_out, X_out, rtol, atol,
+    return ros_core(dyn_kernel, args, dyn_jac_kernel, jargs, t0, t1, x0, t_out, X_out, rtol, atol,
                        h0, hmax, max_steps, autonomous, jac_reuse, mass, st, tab, counters)
 
 

@@ -89,7 +89,7 @@ def simulate(
     out : HDF5 path; the run (complete or failed) is appended to it.
     network : "algebraic" (quasi-static phasors, MODEL.md 2 item 1) or "dynamic"
         (RL branch currents and bus voltages as states, MODEL.md 2 item 2; needs
-        ``solver="rodas4"``; the run's states then include the network states).
+        ``solver="rodas4"`` or ``"ros34pw2"``; the run's states then include the network states).
     fidelity : "ideal" or "lc" for all converters, or {converter: fidelity}
         (:mod:`gridforming.inner`; its parameters, e.g. ``l_f``, ``limiter``,
         ``i_max``, go into ``params`` / ``converter_params`` like a controller's).
@@ -125,14 +125,16 @@ def simulate(
     x = system.x0.copy() if x0 is None else np.asarray(x0, float).copy()
     if network not in ("algebraic", "dynamic"):
         raise InputError(f'network must be "algebraic" or "dynamic", got {network!r}')
-    if slv.name == "rodas4" and system.sa.adj:
-        raise InputError('solver "rodas4" integrates the sparse DAE form, which the PH-LVOC `network` '
-                         "gradient mode does not have (its Jacobian is dense); use dopri5 or bdf")
+    sparse_dae = getattr(slv, "sparse_dae", False)  # the compiled Rosenbrock solvers
+    if sparse_dae and system.sa.adj:
+        raise InputError(f'solver "{slv.name}" integrates the sparse DAE form, which the PH-LVOC '
+                         "`network` gradient mode does not have (its Jacobian is dense); use dopri5 "
+                         "or bdf")
     dyn = None
     if network == "dynamic":
-        if slv.name != "rodas4":
+        if not sparse_dae:
             raise InputError(f'network="dynamic" is stiff (line time constants of ms): use '
-                             f'solver="rodas4", got "{slv.name}"')
+                             f'solver="rodas4" or "ros34pw2", got "{slv.name}"')
         from .dynamic import DynamicForm
 
         dyn = DynamicForm(system)
@@ -221,7 +223,7 @@ def simulate(
                 t_out = grid[sel]
                 if dyn is not None:  # dynamic network: the whole state is integrated
                     seg = slv.integrate(dyn.problem(), t, t1, x, t_out, h0=h)
-                elif slv.name == "rodas4":  # the DAE form: states + node voltages, sparse Jacobian
+                elif sparse_dae:  # the DAE form: states + node voltages, sparse Jacobian
                     form = _dae_form(system)
                     seg = slv.integrate(form.problem(), t, t1, system.dae_state(t, x), t_out, h0=h)
                     seg.x_out = seg.x_out[:, : system.nx]

@@ -307,21 +307,28 @@ def instrumented(probe: Probe):
         gf_dynamic.DynamicForm = orig_form
 
 
-def run_rodas(case, args, bus, rtol, atol) -> dict:
+# the compiled variants: label -> (solver, solver_options)
+COMPILED = {"rodas4": ("rodas4", {}), "rodas4+reuse": ("rodas4", {"jac_reuse": True}),
+            "ros34pw2": ("ros34pw2", {})}
+
+
+def run_rodas(case, args, bus, rtol, atol, method: str = "rodas4") -> dict:
     probe = Probe()
     events = scenario_events(args, bus)
+    solver, opts = COMPILED[method]
     with instrumented(probe):
         t0 = time.perf_counter()
         try:
             run = gf.simulate(case, args.controller, scenario_params(args), t_end=args.t_end,
-                              events=events, network="dynamic", solver="rodas4", fidelity="lc",
-                              rtol=rtol, atol=atol, dt_out=args.dt_out, progress=False)
+                              events=events, network="dynamic", solver=solver, fidelity="lc",
+                              rtol=rtol, atol=atol, dt_out=args.dt_out, progress=False,
+                              solver_options=opts)
         except SimulationError as exc:
             run = exc.run
         total = time.perf_counter() - t0
     st = run.stats
     integ = probe.integrate - probe.structure
-    out = {"method": "rodas4", "rtol": rtol, "atol": atol, "status": run.status, "message": run.message,
+    out = {"method": method, "rtol": rtol, "atol": atol, "status": run.status, "message": run.message,
            "total": total, "integrate": integ, "structure": probe.structure, "system": probe.system,
            "form_build": probe.form_build, "n_forms": probe.n_forms, "net_init": probe.net_init,
            "signals": probe.signals,
@@ -836,6 +843,9 @@ def parse_args(argv=None):
     p.add_argument("--ref-max-n", type=int, default=1000, help="largest N with a reference run")
     p.add_argument("--no-ref-check", action="store_true",
                    help="skip the 10x tighter check of the reference at the smallest N")
+    p.add_argument("--compiled", default="rodas4,rodas4+reuse,ros34pw2",
+                   help="compiled variants besides rodas4: rodas4+reuse (jac_reuse: J and the LU kept "
+                        "while h is held), ros34pw2 (the W-method)")
     p.add_argument("--rodas-extra", default="0.1",
                    help="also run rodas4 at rtol, atol times these factors (N <= --ref-max-n; empty: none)")
     p.add_argument("--dt-out", type=float, default=1e-3, help="output grid step, s (all methods)")
@@ -858,6 +868,10 @@ def parse_args(argv=None):
         a.scipy_budget = 120.0 if a.quick else 300.0
     a.scipy = [s.strip() for s in a.scipy.split(",") if s.strip()]
     a.rodas_extra = [float(s) for s in a.rodas_extra.split(",") if s.strip()]
+    a.compiled = [s.strip() for s in a.compiled.split(",") if s.strip()]
+    for s in a.compiled:
+        if s not in COMPILED:
+            p.error(f"--compiled: unknown variant {s!r} (known: {', '.join(COMPILED)})")
     for s in a.scipy:
         if s not in SCIPY_METHODS:
             p.error(f"--scipy: unknown method {s!r} (known: {', '.join(SCIPY_METHODS)})")
@@ -938,6 +952,16 @@ def main(argv=None) -> int:
                        args.repeats, args.repeat_below)
         print(f"  rodas4   {a['total']:.3g} s e2e, {a['integrate']:.3g} s integration, {a['steps']} steps "
               f"({a['status']})")
+        others = []  # the other compiled variants (--compiled)
+        for v in args.compiled:
+            if v == "rodas4":
+                continue
+            b = bc.best_of(lambda case=case, bus=bus, v=v: run_rodas(case, args, bus, args.rtol, args.atol, v),
+                           args.repeats, args.repeat_below)
+            print(f"  {v:<12} {b['total']:.3g} s e2e, {b['integrate']:.3g} s integration, {b['steps']} "
+                  f"steps, {b['lu']} LU ({b['status']})")
+            others.append(b)
+        sys.stdout.flush()
         sys.stdout.flush()
         # reference
         ref = None
@@ -967,6 +991,11 @@ def main(argv=None) -> int:
         ra["signal_peak_ratio"] = a.get("signal_peak_ratio")
         ra["N"], ra["states"] = n, block["states"]
         rows.append(ra)
+        for b in others:
+            rb = summarize(b, obs, ref, names)
+            rb["N"], rb["states"] = n, block["states"]
+            rows.append(rb)
+        del others
         if ref is not None:
             rr = summarize(ref, obs, None, names)
             rr["method"] = "rodas4 (ref)"
@@ -1033,9 +1062,13 @@ def main(argv=None) -> int:
 def targets(result) -> list:
     t_end = result["args"]["t_end"]
     out = []
+    best = {}  # per N: the fastest complete compiled variant (integration time)
     for r in result["rows"]:
-        if r["method"] != "rodas4":
-            continue
+        if r["method"] in COMPILED and r["status"] == "complete":
+            if r["N"] not in best or r["integrate"] < best[r["N"]]["integrate"]:
+                best[r["N"]] = r
+    for r in best.values():
+        m = r["method"]
         if r["N"] == 1000:
             for part in ("integrate", "total"):
                 key = f"ratio_{part}"
@@ -1048,7 +1081,7 @@ def targets(result) -> list:
                 else:
                     txt = ""
                 what = "integration" if part == "integrate" else "end to end"
-                out.append({"target": f"N=1000: rodas4 >= {TARGET_SPEEDUP_N1000:g}x faster than the better "
+                out.append({"target": f"N=1000: {m} >= {TARGET_SPEEDUP_N1000:g}x faster than the better "
                                       f"scipy method ({what})",
                             "value": val, "unit": "x",
                             "ok": bool(val is not None and val >= TARGET_SPEEDUP_N1000), "note": txt})
@@ -1056,7 +1089,7 @@ def targets(result) -> list:
             for part in ("integrate", "total"):
                 val = r[part] / t_end if r["status"] == "complete" else None
                 what = "integration" if part == "integrate" else "end to end"
-                out.append({"target": f"N=10000: rodas4 <= {TARGET_S_PER_S_N10000:g} s per simulated s "
+                out.append({"target": f"N=10000: {m} <= {TARGET_S_PER_S_N10000:g} s per simulated s "
                                       f"({what})",
                             "value": val, "unit": "s/s",
                             "ok": bool(val is not None and val <= TARGET_S_PER_S_N10000), "note": ""})

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import h5py
+import numpy as np
 import pytest
 
 from gridforming.cli import main
@@ -80,6 +81,26 @@ def test_run_lc_fault_reports_overcurrent(tmp_path, capsys):
     with pytest.raises(SystemExit) as ei:  # argparse: usage error, exit code 2
         main(["run", "paper-smib", "--fidelity", "rlc", "--t-end", "1", "--out", str(out)])
     assert ei.value.code == 2
+
+
+def test_run_dynamic_network_with_the_w_method_and_jac_reuse(tmp_path, capsys):
+    """--solver ros34pw2 and --solver rodas4 --jac-reuse on the dynamic network give the same
+    trajectory (two different integrators, rtol 1e-6); --jac-reuse is a rodas4 option only."""
+    from gridforming.store import open_run
+
+    out = tmp_path / "dyn.h5"
+    base = ["run", "paper-smib", "--controller", "dvoc", "--network", "dynamic", "--rtol", "1e-6",
+            "--atol", "1e-8", "--event", "sag@0.1:depth=0.3,duration=0.05", "--t-end", "0.3",
+            "--out", str(out), "--quiet"]
+    assert main([*base, "--solver", "ros34pw2", "--run-id", "w"]) == 0
+    assert main([*base, "--solver", "rodas4", "--jac-reuse", "--run-id", "r"]) == 0
+    w, r = open_run(out, "w"), open_run(out, "r")
+    assert "ros34pw2" in str(w.solver) and "jac_reuse" in str(r.solver)
+    assert np.array_equal(w.t, r.t) and np.max(np.abs(w.x - r.x)) < 1e-4
+    assert r.stats["lu"] < r.stats["steps"]  # the LU was reused
+    capsys.readouterr()
+    assert main([*base, "--solver", "ros34pw2", "--jac-reuse", "--run-id", "bad"]) != 0
+    assert "jac_reuse" in capsys.readouterr().err
 
 
 def test_python_m_entry_point():

@@ -1,4 +1,5 @@
-"""Rodas4 (compiled Rosenbrock): order, stiff stability, DAEs, dense output, counters, failures.
+"""Rodas4 and ROS34PW2 (compiled Rosenbrock): order, stiff stability, DAEs, dense output, counters,
+failures, and the W-method property (order kept with a wrong Jacobian).
 
 All problems share one kernel pair (``_f``, ``_j``) dispatched on a problem code, so the generic
 entry is compiled once for the whole file.
@@ -14,15 +15,15 @@ from scipy.integrate import solve_ivp
 
 from gridforming.errors import InputError
 from gridforming.solvers.base import Problem
-from gridforming.solvers.rosenbrock import Rodas4
+from gridforming.solvers.rosenbrock import TABLEAU, TABLEAU_ROS34PW2, Rodas4, Ros34pw2
 
-LINEAR, RICCATI, VDP, DAE, SINGULAR, HEAT = range(6)
+LINEAR, RICCATI, VDP, DAE, SINGULAR, HEAT, WRONGJ = range(7)
 
 
 @nb.njit
 def _f(t, x, dx, args):
     code, p = args
-    if code == LINEAR:  # x' = A x, A row-major in p
+    if code == LINEAR or code == WRONGJ:  # x' = A x, A row-major in p
         dx[0] = p[0] * x[0] + p[1] * x[1]
         dx[1] = p[2] * x[0] + p[3] * x[1]
     elif code == RICCATI:  # x' = -x^2
@@ -61,6 +62,11 @@ def _j(t, x, vals, args):
         vals[1] = p[2]
         vals[2] = p[1]
         vals[3] = p[3]
+    elif code == WRONGJ:  # a deliberately wrong "Jacobian": p[4] * A
+        vals[0] = p[4] * p[0]
+        vals[1] = p[4] * p[2]
+        vals[2] = p[4] * p[1]
+        vals[3] = p[4] * p[3]
     elif code == RICCATI:
         vals[0] = -2.0 * x[0]
     elif code == VDP:  # dense, column-major
@@ -108,7 +114,7 @@ def _grid_pattern(m):
 
 
 DENSE2 = (np.array([0, 2, 4]), np.array([0, 1, 0, 1]), 2)
-PATTERNS = {LINEAR: DENSE2, RICCATI: (np.array([0, 1]), np.array([0]), 1), VDP: DENSE2,
+PATTERNS = {LINEAR: DENSE2, WRONGJ: DENSE2, RICCATI: (np.array([0, 1]), np.array([0]), 1), VDP: DENSE2,
             DAE: (np.array([0, 1, 3]), np.array([0, 0, 1]), 2),
             SINGULAR: (np.array([0, 2, 2]), np.array([0, 1]), 2), HEAT: _grid_pattern(10)}
 
@@ -121,9 +127,13 @@ def _problem(code, p=(0.0,), mass_diag=None, autonomous=True, mass=None):
                    autonomous=autonomous)
 
 
-def _fixed(h, **kw):
+def _fixed(h, cls=Rodas4, **kw):
     """Huge tolerances and max_step = first_step = h: constant steps."""
-    return Rodas4(rtol=1e6, atol=1e6, max_step=h, first_step=h, **kw)
+    return cls(rtol=1e6, atol=1e6, max_step=h, first_step=h, **kw)
+
+
+def _orders(errs):
+    return np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
 
 
 _V = np.array([[1.0, 1.0], [1.0, 2.0]])
@@ -324,3 +334,135 @@ def test_empty_segment_and_bad_first_step():
     assert res.x_out[0, 0] == 1.0
     res = Rodas4(1e-6, 1e-8).integrate(prob, 0.0, 1.0, np.ones(1), np.zeros(0), h0=float("nan"))
     assert res.status == 0 and abs(res.x_end[0] - 0.5) < 1e-5
+
+
+# ---------------------------------------------------------------------------------------------
+# ROS34PW2 (Rang & Angermann 2005): a Rosenbrock-W method of order 3
+# ---------------------------------------------------------------------------------------------
+
+
+def test_ros34pw2_tableau_conditions():
+    """The transformed tableau reproduces the standard-form order conditions (Hairer & Wanner II,
+    Table IV.7.1) up to order 3 for the solution and order 2 for the embedded one, and stiff
+    accuracy (b = the last row of alpha + Gamma), from the coefficients alone."""
+    T = TABLEAU_ROS34PW2
+    s = 4
+    a, C, m, e = T[0:s, 0:s], T[6:6 + s, 0:s], T[14, :s], T[15, :s]
+    g = T[18, 0]
+    Gi = np.diag(np.full(s, 1 / g)) - C  # Gamma^-1
+    G = np.linalg.inv(Gi)
+    alpha = a @ G
+    b = m @ G
+    bh = b - e @ G
+    beta = alpha + G  # alpha_ij + gamma_ij
+    one = np.ones(s)
+    c = alpha @ one
+    bet = (beta - np.diag(np.diag(beta))) @ one  # beta'_i = sum_{j<i} beta_ij
+    for w in (b, bh):
+        assert abs(w @ one - 1) < 1e-14
+        assert abs(w @ (beta @ one) - 0.5) < 1e-14
+    assert abs(b @ c**2 - 1 / 3) < 1e-14
+    assert abs(b @ (beta @ (beta @ one)) - 1 / 6) < 1e-14
+    assert np.allclose(b, alpha[-1] + G[-1], atol=1e-14)  # stiffly accurate
+    assert np.allclose(T[12, :s], c)
+    assert np.max(np.abs(bet)) > 0  # non-trivial stage coupling
+
+
+def test_ros34pw2_order_three_on_stiff_linear_ode():
+    prob, x0 = _linear(-1e4)
+    errs = []
+    for h in (0.2, 0.1, 0.05, 0.025):
+        res = _fixed(h, Ros34pw2).integrate(prob, 0.0, 2.0, x0, np.array([2.0]))
+        assert res.status == 0 and res.counters["accepted"] == round(2.0 / h)
+        w = np.linalg.solve(_V, res.x_end)
+        errs.append(abs(w[0] - np.exp(-2.0)))
+        assert abs(w[1]) < 1e-12  # L-stable: the stiff component is damped
+    o = _orders(errs)
+    assert np.all(o > 2.6) and np.all(o < 3.6), o
+
+
+def test_w_method_keeps_its_order_with_a_wrong_jacobian():
+    """x' = A x integrated with 0.5 A in place of J: ROS34PW2 (a W-method) stays of order 3,
+    Rodas4 (order conditions that assume the exact J) drops below it."""
+    A = _V @ np.diag([-1.0, -3.0]) @ np.linalg.inv(_V)
+    prob = _problem(WRONGJ, np.r_[A.ravel(), 0.5])
+    x0 = _V @ np.ones(2)
+    exact = _V @ np.exp(np.array([-2.0, -6.0]))
+    hs = (0.1, 0.05, 0.025, 0.0125)
+    o_w = _orders([np.max(np.abs(_fixed(h, Ros34pw2).integrate(prob, 0.0, 2.0, x0, np.zeros(0)).x_end
+                                 - exact)) for h in hs])
+    o_r = _orders([np.max(np.abs(_fixed(h).integrate(prob, 0.0, 2.0, x0, np.zeros(0)).x_end - exact))
+                   for h in hs])
+    assert np.all(o_w > 2.7), o_w
+    assert o_r[-1] < 2.5, o_r
+
+
+def test_ros34pw2_index1_dae_and_dense_output():
+    prob = _problem(DAE, mass_diag=[1.0, 0.0], autonomous=False)
+    errs = []
+    for h in (0.2, 0.1, 0.05):
+        res = _fixed(h, Ros34pw2).integrate(prob, 0.0, 2.0, np.array([1.0, 0.0]), np.zeros(0))
+        xe, ye = _dae_exact(2.0)
+        errs.append(max(abs(res.x_end[0] - xe), abs(res.x_end[1] - ye)))
+    assert np.all(_orders(errs) > 2.6), _orders(errs)
+    # adaptive: the constraint holds at the step ends (stiffly accurate)
+    t_out = np.linspace(0.05, 5.0, 100)
+    res = Ros34pw2(1e-6, 1e-8).integrate(prob, 0.0, 5.0, np.array([1.0, 0.0]), t_out)
+    xe, _ = _dae_exact(t_out)
+    assert res.status == 0 and abs(res.x_end[1] - np.sin(5.0)) < 1e-6
+    assert np.max(np.abs(res.x_out[:, 0] - xe)) < 1e-5
+    # Hermite dense output on an ODE: order 3 globally, outputs really interpolated
+    prob = _problem(RICCATI)
+    t_out = np.arange(0.013, 2.0, 0.037)
+    exact = 1.0 / (1.0 + t_out)
+    errs = [np.max(np.abs(_fixed(h, Ros34pw2).integrate(prob, 0.0, 2.0, np.ones(1), t_out).x_out[:, 0]
+                          - exact)) for h in (0.1, 0.05)]
+    assert np.log2(errs[0] / errs[1]) > 2.6
+    res = Ros34pw2(1e-5, 1e-7).integrate(prob, 0.0, 2.0, np.ones(1), t_out)
+    assert np.max(np.abs(res.x_out[:, 0] - exact)) < 1e-5 and res.counters["accepted"] < len(t_out)
+
+
+def test_ros34pw2_reuses_jacobian_and_lu_on_a_sparse_stiff_system():
+    """The 10 x 10 heat grid against scipy Radau: within tolerance, with fewer Jacobians and LU
+    factorizations than steps (h held while the controller allows)."""
+    m, D = 10, 500.0
+    prob = _problem(HEAT, [m, D], autonomous=False)
+    t_out = np.linspace(0.01, 1.0, 12)
+    x0 = np.zeros(m * m)
+    res = Ros34pw2(1e-6, 1e-8).integrate(prob, 0.0, 1.0, x0, t_out)
+    assert res.status == 0
+
+    def rhs(t, x):
+        dx = np.empty_like(x)
+        _f(t, x, dx, prob.kernel[1])
+        return dx
+
+    def jac(t, x):
+        vals = np.empty(len(prob.jac_pattern[1]))
+        _j(t, x, vals, prob.kernel[1])
+        return sp.csc_matrix((vals, prob.jac_pattern[1], prob.jac_pattern[0]), shape=(m * m, m * m))
+
+    ref = solve_ivp(rhs, (0.0, 1.0), x0, method="Radau", jac=jac, rtol=1e-10, atol=1e-12,
+                    t_eval=t_out).y.T
+    assert np.max(np.abs(res.x_out - ref)) < 1e-5 * np.max(np.abs(ref))
+    c = res.counters
+    assert c["lu"] < 0.8 * c["steps"] and c["jac"] < 0.8 * c["steps"], c
+
+
+def test_ros34pw2_van_der_pol_against_radau():
+    mu = 1e3
+    prob = _problem(VDP, [mu])
+    x0 = np.array([2.0, 0.0])
+    t_out = np.linspace(50.0, 1000.0, 20)
+
+    def rhs(t, x):
+        return np.array([x[1], mu * (1 - x[0] ** 2) * x[1] - x[0]])
+
+    ref = solve_ivp(rhs, (0.0, 1000.0), x0, method="Radau", rtol=1e-10, atol=1e-12, t_eval=t_out).y.T
+    res = Ros34pw2(1e-7, 1e-9).integrate(prob, 0.0, 1000.0, x0, t_out)
+    assert res.status == 0 and res.n_filled == len(t_out)
+    assert np.max(np.abs(res.x_out[:, 0] - ref[:, 0]) / np.abs(ref[:, 0])) < 1e-5
+
+
+def test_rodas4_tableau_metadata():
+    assert TABLEAU[18, 1] == 6 and TABLEAU[18, 3] == 0 and TABLEAU_ROS34PW2[18, 1] == 4

@@ -1,4 +1,4 @@
-"""Compiled Rodas4: a stiffly accurate Rosenbrock method for M x' = f(t, x); the step loop in numba.
+"""Compiled Rosenbrock methods (Rodas4, ROS34PW2) for M x' = f(t, x); the step loop in numba.
 
 What the solver sees (never the system):
 
@@ -36,8 +36,8 @@ order 3, x(t_n + theta h) = (1 - theta) x_n + theta (x_{n+1} + (1 - theta) (H_1 
 H_r = sum_{j<5} h_rj k_j.
 
 Step control: error norm RMS of err_i / (atol + rtol max(|x_i|, |x_new,i|)),
-h_new = h min(5, max(0.2, 0.9 err^-1/4)), no growth right after a rejection; a non-finite trial
-step is rejected with h / 5.
+h_new = h min(5, max(0.2, 0.9 err^(-1/(q+1)))) with q the embedded order (3 for Rodas4), no growth
+right after a rejection; a non-finite trial step is rejected with h / 5.
 
 Linear algebra: W lives in the pattern of J union the diagonal; its ordering (minimum degree) and
 symbolic LU are computed once in Python (:class:`~gridforming.network.sparse_lu.Symbolic`) and
@@ -50,17 +50,23 @@ segment ends with status 4.  No
 pivoting means the algebraic block must factor in the fill-reducing order (true for network
 equations with nonzero diagonal; a structurally zero algebraic diagonal may fail).
 
-Option ``jac_reuse`` (default False): keep J across accepted steps while the controller is happy
-(the step was accepted with err <= 0.5, J is at most 20 accepted steps old, and no step with a stale
-J was rejected recently).  A rejected step with a stale J is retried at the same h with a fresh J,
-and reuse is then suspended for 1, 2, 4, ... 64 accepted steps.  f_t is still differenced at every
-step.  Trade-off: Rodas4 is not a W-method, so with a stale J neither its order 4 nor the quality of
-its error estimate is guaranteed; only the step-size controller keeps the error in check (more,
-smaller steps if J drifts).  W changes with h anyway, so the LU is not saved.  On the test problems
-it saves 10-25 % of the Jacobians for a few % more steps; it pays only when a Jacobian costs much
-more than the extra steps.
+Reuse policy (always on for ROS34PW2, option ``jac_reuse`` of Rodas4, default False): after an
+accepted step whose proposed step factor is in [1, W_HOLD = 1.2] (and no rejection just before), h
+is held, so J and the LU of W stay valid and the next step costs only its stage RHS calls and
+triangular solves (Radau5's rule, Hairer & Wanner II, Sect. IV.8); at most W_MAX_AGE = 50 accepted
+steps in a row.  Any change of h or a rejection takes a fresh J.  For ROS34PW2, a W-method, this
+keeps the order (tested with a deliberately wrong J); Rodas4's order conditions assume the exact J,
+so with ``jac_reuse`` only the step-size controller keeps the error in check.  Measured on the stiff
+benchmark's mesh(1000) dynamic network (1 s, bus fault, rtol 1e-4): Rodas4 with reuse took 5 % more
+steps and a third of the LU factorizations, with a trajectory error no larger than without.
 
-Like :mod:`.dopri5`, the loop :func:`rodas4_core` is inlined into entries: :func:`rodas4_integrate`
+Method ROS34PW2 (Rang & Angermann, BIT 45, 2005): order 3 with any approximation of J, embedded
+order 2, 4 stages, L-stable, stiffly accurate; coefficients in standard form transformed to the
+loop's variables by :func:`transformed_tableau`.  Dense output: cubic Hermite on x and x' = f/m
+(linear on algebraic rows).  Its lower order costs about twice Rodas4's steps at rtol 1e-4 on the
+stiff benchmark; it pays where the LU dominates a step.
+
+Like :mod:`.dopri5`, the loop :func:`ros_core` is inlined into entries: :func:`rodas4_integrate`
 (generic, compiled per process for each kernel pair) and cached entries bound to a kernel pair,
 registered with :func:`register_entry` (numba cannot cache a function that takes another compiled
 function as an argument).
@@ -105,14 +111,66 @@ _H = np.array([
     [-0.6762803392801253, 6.087714651680015, 16.43084320892478, 24.76722511418386,
      -6.594389125716872, 0.0],
 ])
-# one array for the compiled loop: rows A (0-5), C (6-11), c (12), d (13), b (14), e (15), H (16-17),
-# gamma (18, 0)
-TABLEAU = np.vstack([_A, _C, _CT, _D, _B, _E, _H, np.r_[GAMMA, np.zeros(5)]])
+# one array for the compiled loop (any method of at most 6 stages, zero-padded): rows A (0-5),
+# C (6-11), c (12), d (13), b (14), e (15), H (16-17, dense output of kind 0), and row 18 =
+# [gamma, stages, dense kind (0: the method's H; 1: cubic Hermite), W-method reuse (0/1),
+#  error-estimate order q (h_new ~ err^(-1/(q+1)))]
+_META = 18
+DENSE_H, DENSE_HERMITE = 0, 1
+TABLEAU = np.vstack([_A, _C, _CT, _D, _B, _E, _H, np.r_[GAMMA, 6, DENSE_H, 0, 3, 0]])
+
+
+def transformed_tableau(alpha, gam, b, bhat, gamma: float, dense: int, w_method: bool,
+                        q_err: int) -> np.ndarray:
+    """The compiled loop's tableau from a Rosenbrock method in standard form (Hairer & Wanner II,
+    eq. IV.7.4: (I - h gamma J) k_i = h f(x + sum alpha_ij k_j) + h J sum_{j<i} gamma_ij k_j +
+    gamma_i h^2 f_t, x_1 = x + sum b_j k_j, embedded with bhat).
+
+    With Gamma = (gamma_ij) including the diagonal, u = Gamma k (Hairer's transformation, IV.7.23):
+    a = alpha Gamma^-1, C = diag(1/gamma) - Gamma^-1, m = b Gamma^-1, e = (b - bhat) Gamma^-1,
+    c_i = sum_j alpha_ij, d_i = sum_j gamma_ij."""
+    alpha = np.asarray(alpha, float)
+    G = np.asarray(gam, float) + gamma * np.eye(len(alpha))
+    s = len(alpha)
+    Gi = np.linalg.inv(G)
+    tab = np.zeros((19, 6))
+    tab[0:s, 0:s] = alpha @ Gi
+    tab[6:6 + s, 0:s] = np.diag(np.diag(Gi)) - Gi
+    tab[12, :s] = alpha.sum(axis=1)
+    tab[13, :s] = G.sum(axis=1)
+    tab[14, :s] = np.asarray(b, float) @ Gi
+    tab[15, :s] = (np.asarray(b, float) - np.asarray(bhat, float)) @ Gi
+    tab[_META, :5] = [gamma, s, dense, 1.0 if w_method else 0.0, q_err]
+    return tab
+
+
+# ROS34PW2 (Rang & Angermann, "New Rosenbrock W-methods of order 3 for partial differential
+# algebraic equations of index 1", BIT Numer. Math. 45, 2005, 761-787): 4 stages, order 3 for any
+# matrix in place of J (a W-method), embedded order 2, L-stable, stiffly accurate (b = last row
+# of alpha + gamma).  Standard-form coefficients as published (the same in PETSc's TSROSWRA34PW2).
+ROS34PW2_GAMMA = 4.3586652150845900e-01
+_RA_ALPHA = np.array([
+    [0.0, 0.0, 0.0, 0.0],
+    [8.7173304301691801e-01, 0.0, 0.0, 0.0],
+    [8.4457060015369423e-01, -1.1299064236484185e-01, 0.0, 0.0],
+    [0.0, 0.0, 1.0, 0.0],
+])
+_RA_GAMMA = np.array([  # off-diagonal gamma_ij (the diagonal is ROS34PW2_GAMMA)
+    [0.0, 0.0, 0.0, 0.0],
+    [-8.7173304301691801e-01, 0.0, 0.0, 0.0],
+    [-9.0338057013044082e-01, 5.4180672388095326e-02, 0.0, 0.0],
+    [2.4212380706095346e-01, -1.2232505839045147e+00, 5.4526025533510214e-01, 0.0],
+])
+_RA_B = np.array([2.4212380706095346e-01, -1.2232505839045147e+00, 1.5452602553351020e+00,
+                  4.3586652150845900e-01])
+_RA_BHAT = np.array([3.7810903145819369e-01, -9.6042292212423178e-02, 0.5, 2.1793326075422950e-01])
+TABLEAU_ROS34PW2 = transformed_tableau(_RA_ALPHA, _RA_GAMMA, _RA_B, _RA_BHAT, ROS34PW2_GAMMA,
+                                       DENSE_HERMITE, True, 2)
 
 PIVOT_TOL = 1e-13  # on row-equilibrated W
 MAX_PIVOT_FAILS = 8
-JAC_REUSE_ERR = 0.5  # jac_reuse: keep J after an accepted step with err <= this ...
-JAC_MAX_AGE = 20  # ... for at most this many accepted steps
+W_HOLD = 1.2  # reuse: keep h (and so J and the LU of W) while 1 <= proposed factor <= this ...
+W_MAX_AGE = 50  # ... for at most this many accepted steps
 # counters layout
 _STEPS, _ACC, _REJ, _RHS, _JAC, _LU = range(6)
 
@@ -164,14 +222,17 @@ def _lu_solve(n, q, rs, Lp, Li, Lx, Up, Ui, Ux, Udi, b, y, out):
 
 
 @nb.njit(nogil=True, inline="always")
-def rodas4_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps,
-                autonomous, jac_reuse, mass, st, tab, counters):
-    """Integrate M x' = f over [t0, t1]; fill X_out at t_out (sorted, in (t0, t1]).
+def ros_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps,
+             autonomous, jac_reuse, mass, st, tab, counters):
+    """Integrate M x' = f over [t0, t1] with the Rosenbrock method ``tab``; fill X_out at t_out
+    (sorted, in (t0, t1]).
 
     Returns (status, t, x, h, n_filled, bad_column); counters: [steps, accepted, rejected, rhs,
     jac, lu].  ``st`` = :attr:`Structure.arrays`: q (new position -> old index), jmap (J value k
     -> position in W's permuted CSC data), dpos (permuted diagonal positions), W's pattern (Wp,
-    Wi) and the symbolic LU (Lp, Li, Up, Ui).  ``tab`` = :data:`TABLEAU`.
+    Wi) and the symbolic LU (Lp, Li, Up, Ui).  ``tab`` = :data:`TABLEAU` (Rodas4) or
+    :data:`TABLEAU_ROS34PW2`; its row 18 sets the stage count, the dense output, the W-method
+    reuse of J and of the LU of W, and the error-estimate order.
     (At most 30 parameters: CPython passes longer calls as *args, which numba cannot inline.)
     """
     q, jmap, dpos, Wp, Wi, Lp, Li, Up, Ui = st
@@ -182,7 +243,11 @@ def rodas4_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0
     B = tab[14]
     E = tab[15]
     H = tab[16:18]
-    gamma = tab[18, 0]
+    gamma = tab[_META, 0]
+    ns = int(tab[_META, 1])
+    dense = int(tab[_META, 2])
+    wm = tab[_META, 3] != 0.0 or jac_reuse  # reuse J and the LU of W while h is held
+    expo = -1.0 / (tab[_META, 4] + 1.0)
     n = len(x0)
     x = x0.copy()
     mass_q = np.empty(n)
@@ -196,7 +261,7 @@ def rodas4_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0
     rs = np.ones(n)
     work = np.zeros(n)  # _numeric's scatter vector: all zeros between factorizations
     y = np.zeros(n)  # solve workspace
-    K = np.zeros((6, n))
+    K = np.zeros((ns, n))
     f0 = np.empty(n)
     ft = np.zeros(n)
     fu = np.empty(n)
@@ -251,13 +316,11 @@ def rodas4_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0
         for i in range(n):
             X_out[jout, i] = x0[i]
         jout += 1
-    have_jac = False  # J available (at the current point, or stale if jac_reuse)
+    have_jac = False  # J available (at the current point, or stale under the reuse policy)
     have_ft = False  # f_t at the current point
     stale = False  # J from an earlier point
     h_lu = -1.0  # h of the current factorization; < 0: none valid
     pivot_fails = 0
-    cool = 0  # jac_reuse: accepted steps with a fresh J still required after a stale-J rejection
-    cool_len = 1
     jac_age = 0  # accepted steps since J was evaluated
     bad_col = -1
     just_rejected = False
@@ -315,7 +378,7 @@ def rodas4_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0
             pivot_fails = 0
         # stages
         # (stage sums as streaming passes over the rows of K: contiguous, vectorizable)
-        for s in range(6):
+        for s in range(ns):
             if s == 0:
                 for i in range(n):
                     fu[i] = f0[i]
@@ -339,12 +402,12 @@ def rodas4_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0
             for i in range(n):
                 r[i] = fu[i] + hd * ft[i] + mass[i] * work2[i]
             _lu_solve(n, q, rs, Lp, Li, Lx, Up, Ui, Ux, Ud, r, y, K[s])
-        counters[_RHS] += 5
+        counters[_RHS] += ns - 1
         counters[_STEPS] += 1
         for i in range(n):
             xn[i] = x[i]
             err[i] = 0.0
-        for j in range(6):
+        for j in range(ns):
             b = B[j]
             e = E[j]
             Kj = K[j]
@@ -362,34 +425,48 @@ def rodas4_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0
                 break
             counters[_REJ] += 1
             just_rejected = True
-            if stale:  # retry with a fresh J first, at the same h
-                have_jac = False
-                cool_len = min(2 * cool_len, 64)
-                cool = cool_len
-            else:
-                h *= 0.2
+            have_jac = have_jac and not stale  # a fresh J with the smaller step
+            h *= 0.2
             continue
         if en <= 1.0:
             tn = t1 if last else t + h
             # dense output for requested times in (t, tn]
+            have_fnew = False
             if jout < nout and t_out[jout] <= tn:
-                # H_1, H_2 of the continuous extension, once per step
-                for i in range(n):
-                    u[i] = 0.0
-                    work2[i] = 0.0
-                for j in range(5):
-                    a1 = H[0, j]
-                    a2 = H[1, j]
-                    Kj = K[j]
+                if dense == DENSE_H:
+                    # H_1, H_2 of the method's continuous extension, once per step
                     for i in range(n):
-                        u[i] += a1 * Kj[i]
-                        work2[i] += a2 * Kj[i]
+                        u[i] = 0.0
+                        work2[i] = 0.0
+                    for j in range(ns - 1):
+                        a1 = H[0, j]
+                        a2 = H[1, j]
+                        Kj = K[j]
+                        for i in range(n):
+                            u[i] += a1 * Kj[i]
+                            work2[i] += a2 * Kj[i]
+                else:  # cubic Hermite: needs f at the new point (reused by the next step)
+                    fun(tn, xn, fu, args)
+                    counters[_RHS] += 1
+                    have_fnew = True
             while jout < nout and t_out[jout] <= tn:
                 th = (t_out[jout] - t) / h
                 th1 = 1.0 - th
                 Xo = X_out[jout]
-                for i in range(n):
-                    Xo[i] = th1 * x[i] + th * (xn[i] + th1 * (u[i] + th * work2[i]))
+                if dense == DENSE_H:
+                    for i in range(n):
+                        Xo[i] = th1 * x[i] + th * (xn[i] + th1 * (u[i] + th * work2[i]))
+                else:
+                    # differential rows: Hermite on (x, x' = f/m) at both ends; algebraic: linear
+                    h01 = th * th * (3.0 - 2.0 * th)
+                    h10 = h * th * th1 * th1
+                    h11 = -h * th * th * th1
+                    for i in range(n):
+                        if mass[i] != 0.0:
+                            Xo[i] = (x[i] + h01 * (xn[i] - x[i])
+                                     + (h10 * f0[i] + h11 * fu[i]) / mass[i])
+                        else:
+                            Xo[i] = th1 * x[i] + th * xn[i]
                 jout += 1
             t = tn
             for i in range(n):
@@ -398,32 +475,32 @@ def rodas4_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0
             if en == 0.0:
                 fac = 5.0
             else:
-                fac = min(5.0, 0.9 * en ** (-0.25))
+                fac = min(5.0, 0.9 * en ** expo)
             if just_rejected:
                 fac = min(fac, 1.0)
+            # reuse policy: hold h in the band, keeping J and the LU of W valid
+            hold = wm and not just_rejected and 1.0 <= fac <= W_HOLD and jac_age + 1 < W_MAX_AGE
             just_rejected = False
-            h_next = min(h * max(fac, 0.2), hmax)
+            h_next = h if hold else min(h * max(fac, 0.2), hmax)
             if t < t1:
-                fun(t, x, f0, args)
-                counters[_RHS] += 1
+                if have_fnew:
+                    for i in range(n):
+                        f0[i] = fu[i]
+                else:
+                    fun(t, x, f0, args)
+                    counters[_RHS] += 1
                 have_ft = False
                 jac_age += 1
-                if jac_reuse and cool == 0 and en <= JAC_REUSE_ERR and jac_age < JAC_MAX_AGE:
+                if hold:  # J (and the LU of W) kept
                     stale = True
                 else:
                     have_jac = False
-                    if cool > 0:
-                        cool -= 1
             h = h_next
         else:
             counters[_REJ] += 1
             just_rejected = True
-            if stale:  # a stale J may be the cause: retry with a fresh one at the same h
-                have_jac = False
-                cool_len = min(2 * cool_len, 64)
-                cool = cool_len
-            else:
-                h *= max(0.2, 0.9 * en ** (-0.25))
+            have_jac = have_jac and not stale  # a fresh J with the smaller step
+            h *= max(0.2, 0.9 * en ** expo)
     if status == 0:
         # requested times that round-off put a hair beyond t1
         while jout < nout and t_out[jout] <= t1 + 1e-12 * max(1.0, abs(t1)):
@@ -437,22 +514,22 @@ def rodas4_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0
 def rodas4_integrate(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax,
                      max_steps, autonomous, jac_reuse, mass, st, tab, counters):
     """Generic entry for any kernel pair (compiled per process, not cached)."""
-    return rodas4_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax,
-                       max_steps, autonomous, jac_reuse, mass, st, tab, counters)
+    return ros_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax,
+                    max_steps, autonomous, jac_reuse, mass, st, tab, counters)
 
 
 _ENTRIES: dict = {}
 
 
 def register_entry(fun, jfun, entry) -> None:
-    """Register a cached ``entry(args, jargs, t0, ...)`` = :func:`rodas4_core` bound to (fun, jfun).
+    """Register a cached ``entry(args, jargs, t0, ...)`` = :func:`ros_core` bound to (fun, jfun).
 
     Example (in the module that defines the kernels)::
 
         @nb.njit(cache=True, nogil=True)
         def _rodas4_mine(args, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps,
                          autonomous, jac_reuse, mass, st, tab, counters):
-            return rodas4_core(my_f, args, my_j, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0,
+            return ros_core(my_f, args, my_j, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0,
                                hmax, max_steps, autonomous, jac_reuse, mass, st, tab, counters)
 
         register_entry(my_f, my_j, _rodas4_mine)
@@ -512,7 +589,7 @@ def _mass_diag(problem: Problem) -> np.ndarray:
     elif problem.mass is not None:
         M = sp.csr_matrix(problem.mass)
         if M.shape != (n, n) or (M - sp.diags(M.diagonal())).count_nonzero():
-            raise ValueError("Rodas4 needs a diagonal mass matrix (give problem.mass_diag)")
+            raise ValueError("the Rosenbrock solvers need a diagonal mass matrix (give problem.mass_diag)")
         m = np.ascontiguousarray(M.diagonal(), float)
     else:
         m = np.ones(n)
@@ -521,17 +598,19 @@ def _mass_diag(problem: Problem) -> np.ndarray:
     return m
 
 
-class Rodas4(Solver):
-    """Adaptive Rodas4 (stiff, index-1 DAEs with diagonal M), compiled.
+class _Rosenbrock(Solver):
+    """Compiled adaptive Rosenbrock method (stiff ODEs and index-1 DAEs with diagonal M).
 
     Needs ``problem.kernel``, ``problem.jac_kernel`` and ``problem.jac_pattern`` (see the module
     docstring).  Options: ``max_step`` (s, default: no limit), ``max_steps`` (budget over all
     ``integrate`` calls since the last :meth:`reset`, default 10_000_000), ``first_step`` (s,
-    default: the caller's ``h0``, else automatic), ``jac_reuse`` (bool, default False).
+    default: the caller's ``h0``, else automatic).
     """
 
-    name = "rodas4"
-    OPTIONS = ("max_step", "max_steps", "first_step", "jac_reuse")
+    name = "rosenbrock"
+    TAB = TABLEAU
+    sparse_dae = True  # integrates the sparse DAE forms (gridforming.dae, gridforming.dynamic)
+    OPTIONS: tuple[str, ...] = ("max_step", "max_steps", "first_step")
     _used = 0
     _structure: Structure | None = None
 
@@ -550,8 +629,8 @@ class Rodas4(Solver):
 
     def integrate(self, problem: Problem, t0, t1, x0, t_out, h0: float = 0.0) -> SegmentResult:
         if problem.kernel is None or problem.jac_kernel is None or problem.jac_pattern is None:
-            raise TypeError("Rodas4 needs compiled kernels: problem.kernel, problem.jac_kernel and "
-                            "problem.jac_pattern")
+            raise TypeError(f"{self.name} needs compiled kernels: problem.kernel, problem.jac_kernel "
+                            "and problem.jac_pattern")
         fun, args = problem.kernel
         jfun, jargs = problem.jac_kernel
         st = self.structure(problem)
@@ -567,7 +646,7 @@ class Rodas4(Solver):
                 float(self.options.get("max_step", np.inf)),
                 int(self.options.get("max_steps", 10_000_000)) - self._used,
                 bool(problem.autonomous), bool(self.options.get("jac_reuse", False)), mass,
-                st.arrays, TABLEAU, cnt)
+                st.arrays, self.TAB, cnt)
         entry = _ENTRIES.get((fun, jfun))
         if entry is not None:
             status, t, x, h, nfill, bad = entry(args, jargs, *rest)
@@ -586,3 +665,24 @@ class Rodas4(Solver):
         else:
             msg = STATUS_TEXT.get(status, "failed")
         return SegmentResult(X[:nfill], int(nfill), float(t), x, status, float(h), counters, msg)
+
+
+class Rodas4(_Rosenbrock):
+    """Rodas4 (Hairer & Wanner): order 4(3), 6 stages, L-stable, stiffly accurate; a fresh Jacobian
+    and LU every step.  Extra option ``jac_reuse`` (bool, default False; see the module docstring)."""
+
+    name = "rodas4"
+    TAB = TABLEAU
+    OPTIONS = _Rosenbrock.OPTIONS + ("jac_reuse",)
+
+
+class Ros34pw2(_Rosenbrock):
+    """ROS34PW2 (Rang & Angermann 2005): a Rosenbrock-W method of order 3(2), 4 stages, L-stable,
+    stiffly accurate.  Being a W-method it keeps its order with any matrix in place of J, so J and
+    the LU of W are reused across accepted steps while the step size is held: h stays unchanged
+    while the controller's proposed factor is in [1, W_HOLD] (as Radau5 does), for at most
+    W_MAX_AGE accepted steps; any change of h or a rejection takes a fresh J and refactors.  Dense
+    output: cubic Hermite on x and x' = f / m (linear on algebraic rows)."""
+
+    name = "ros34pw2"
+    TAB = TABLEAU_ROS34PW2
