@@ -956,7 +956,8 @@ def main(argv=None) -> int:
         for v in args.compiled:
             if v == "rodas4":
                 continue
-            b = bc.best_of(lambda case=case, bus=bus, v=v: run_rodas(case, args, bus, args.rtol, args.atol, v),
+            b = bc.best_of(lambda case=case, bus=bus, v=v: run_rodas(case, args, bus, args.rtol,
+                                                                     args.atol, v),
                            args.repeats, args.repeat_below)
             print(f"  {v:<12} {b['total']:.3g} s e2e, {b['integrate']:.3g} s integration, {b['steps']} "
                   f"steps, {b['lu']} LU ({b['status']})")
