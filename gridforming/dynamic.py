@@ -12,7 +12,13 @@ continues from the old z):
 * one coupling per converter, from its internal voltage v_k = (x[off], x[off+1]) to its PCC,
   z_c in system pu (z_c,rating * S_base / S_rated), tau = 1; a tripped converter's coupling is
   out of service like a branch (i = 0);
-* one Thevenin impedance per source with z != 0, from the fixed internal voltage v_s(t) to its bus.
+* one Thevenin impedance per source with z != 0, from the fixed internal voltage v_s(t) to its bus;
+* one fault element per bus in ``fault_buses`` (the buses of a run's BusFault events, so the layout
+  is the same before, during and after a fault), from the bus to ground with z_f = 1 /
+  NetworkState.fault_y: with x_f > 0 an inductor with its own current state (a static susceptance
+  -j/x_f at a charged node would instead give an undamped mode near w0 / (x_f C_j) - w0, ~1e7 1/s
+  for a bolted fault); out of service (i = 0) while no fault is applied.  A fault at a bus not in
+  ``fault_buses`` (or a capacitive one) stays a static shunt.
 
 Element e (MODEL.md 2, item 2, with the tap; row scaled by w0 / x so its mass entry is 1):
 
@@ -65,8 +71,8 @@ from .results import SIGNAL_UNITS, SIGNALS
 from .solvers.rosenbrock import register_entry, ros_core
 from .system import _real_block, port_signals
 
-# endpoint kinds of a series element
-NODE, SOURCE, CONV = 0, 1, 2
+# endpoint kinds of a series element (GROUND: the to-end of a fault element, voltage 0)
+NODE, SOURCE, CONV, GROUND = 0, 1, 2, 3
 
 DynArrays = namedtuple("DynArrays", [
     "nx", "ne", "nn", "fk", "fi", "tk", "ti", "af", "at", "ai", "cf", "ct", "ysc", "cel", "scale",
@@ -177,7 +183,7 @@ class DynamicForm(CompiledForm):
     SIGNALS = SIGNALS
     SIGNAL_UNITS = SIGNAL_UNITS
 
-    def __init__(self, system, net_state=None, c_reg: float = 1e-3):
+    def __init__(self, system, net_state=None, c_reg: float = 1e-3, fault_buses=()):
         if system.sa.adj:
             raise InputError("the dynamic network form is not available for the `network` gradient "
                              "mode (it needs the algebraic network's adjoint)")
@@ -223,6 +229,20 @@ class DynamicForm(CompiledForm):
             if src.z[s] != 0:
                 el.append((f"source {src.names[s]}", SOURCE, s, *bus_end(src.bus[s]), 1.0 + 0j,
                            src.z[s].real, src.z[s].imag, True))
+        fy = np.asarray(getattr(st, "fault_y", np.zeros(nb_)), complex)
+        static_fault = fy.copy()  # what stays a shunt (see the module docstring)
+        self.fault_buses = []
+        for name in fault_buses:
+            b = case.bus_index(name) if isinstance(name, str) else int(name)
+            if node_of[b] < 0 or b in self.fault_buses:
+                continue
+            self.fault_buses.append(b)
+            zf = 1.0 / fy[b] if fy[b] != 0 else 0j
+            on = fy[b] != 0 and zf.imag >= 0
+            if on:
+                static_fault[b] = 0.0
+            el.append((f"fault {case.buses.names[b]}", NODE, int(node_of[b]), GROUND, 0, 1.0 + 0j,
+                       zf.real if on else 0.0, zf.imag if on else 0.0, bool(on)))
         ne = len(el)
         # node shunts and capacitances
         y = np.zeros(nb_, complex)
@@ -230,7 +250,7 @@ class DynamicForm(CompiledForm):
         if len(case.shunts):
             np.add.at(y, case.shunts.bus, case.shunts.y)
             np.add.at(C, case.shunts.bus, np.maximum(case.shunts.y.imag, 0.0))
-        y += np.asarray(st.bus_shunt, complex)
+        y += np.asarray(st.bus_shunt, complex) + static_fault
         for m in range(len(br)):
             if on_br[m]:
                 a2 = abs(br.tap[m]) ** 2
@@ -266,7 +286,7 @@ class DynamicForm(CompiledForm):
         dyn_el = eon & (x > 0)
         se = np.where(dyn_el, w0 / np.where(x > 0, x, 1.0), 1.0)
         af = np.where(eon, se / tau, 0.0)
-        at = np.where(eon, -se, 0.0).astype(complex)
+        at = np.where(eon & (tk != GROUND), -se, 0.0).astype(complex)
         ai = np.where(eon, -se * (r + 1j * x), -1.0)
         # node injections: -i / conj(tau) at the from node, +i at the to node (row scale of the node)
         cf = np.zeros(ne, complex)

@@ -321,8 +321,31 @@ class BusFault(Event):
 
     def expand(self):
         y = 1.0 / complex(self.r, self.x)
-        return [BusShunt(self.t, self.bus, y.real, y.imag),
-                BusShunt(self.t + self.duration, self.bus, -y.real, -y.imag)]
+        return [FaultShunt(self.t, self.bus, y.real, y.imag),
+                FaultShunt(self.t + self.duration, self.bus, -y.real, -y.imag)]
+
+
+@dataclass(frozen=True)
+class FaultShunt(Event):
+    """Adds g + jb to a bus's fault admittance (NetworkState.fault_y; BusFault's primitive).  The
+    algebraic network treats it as a shunt; the dynamic network as an RL element r + jx = 1/y to
+    ground with its own current state (an inductor, not a static susceptance)."""
+
+    bus: str = ""
+    g: float = 0.0
+    b: float = 0.0
+    kind = "fault_shunt"
+
+    def check(self, case):
+        case.bus_index(self.bus)
+
+    def apply(self, ctx):
+        k = ctx.case.bus_index(self.bus)
+        y = ctx.net_state.fault_y[k] + complex(self.g, self.b)
+        if abs(y) < 1e-9 * max(abs(complex(self.g, self.b)), 1.0):
+            y = 0j  # a cleared fault: exactly zero (its element goes out of service)
+        ctx.net_state.fault_y[k] = y
+        ctx.refactor = True
 
 
 @dataclass(frozen=True)
@@ -360,6 +383,7 @@ KINDS = {
     "load": LoadChange, "trip": BranchTrip, "reclose": BranchReclose, "fault": BusFault,
     "convtrip": ConverterTrip, "source_magnitude": SourceMagnitude,
     "branch_switch": BranchSwitch, "bus_shunt": BusShunt,
+    "fault_shunt": FaultShunt,
 }
 
 

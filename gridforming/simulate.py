@@ -122,6 +122,8 @@ def simulate(
             prim.append(p)
     prim.sort(key=lambda e: e.t)
     ev_times = sorted({e.t for e in prim if e.t <= t_end})
+    # the dynamic network gives every faulted bus an RL fault element (a fixed state layout)
+    fault_buses = sorted({case.bus_index(e.bus) for e in prim if e.kind == "fault_shunt"})
     x = system.x0.copy() if x0 is None else np.asarray(x0, float).copy()
     if network not in ("algebraic", "dynamic"):
         raise InputError(f'network must be "algebraic" or "dynamic", got {network!r}')
@@ -137,7 +139,7 @@ def simulate(
                              f'solver="rodas4" or "ros34pw2", got "{slv.name}"')
         from .dynamic import DynamicForm
 
-        dyn = DynamicForm(system)
+        dyn = DynamicForm(system, fault_buses=fault_buses)
         if x.shape == (dyn.n,):
             x = dyn.consistent(0.0, x)  # a full state given: only its algebraic part is re-solved
         elif x.shape == (system.nx,):
@@ -200,7 +202,7 @@ def simulate(
             from .dynamic import DynamicForm
 
             # new parameter rows or network: a new form (same state layout); algebraic rows re-solved
-            dyn = DynamicForm(system)
+            dyn = DynamicForm(system, fault_buses=fault_buses)
             if changed:
                 x = dyn.consistent(tn, x)
 

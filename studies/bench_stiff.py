@@ -32,11 +32,12 @@ Why these defaults (each was measured with this code base, see the notes printed
   Circular current-reference saturation alone recovers (all converters out of saturation, |v_c|
   within 1e-2 pu of the pre-fault values).  The table's ``recov`` column checks every run.
 * ``--fault-r 1e-3 --fault-x 1e-3`` (|z_f| = 1.4e-3 pu on the 1 MVA base: a near-bolted fault).
-  A purely reactive fault (r = 0) enters the dynamic network as a *static* shunt admittance -j/x
-  at a node with capacitance C_j: eigenvalue j w0 (1/(x C_j) - 1), about j 1e7 1/s, undamped (a
-  real inductor would ring at w0 / sqrt(x C_j) ~ 5e4 rad/s).  Resolving that spurious mode cost
-  Rodas4 11.7k of its 13.6k steps at N = 100 (the first 10 ms after the fault); with r = x the mode
-  is damped (real part ~ -5e6 1/s) and the L-stable methods step over it.
+  On the dynamic network the fault is an RL element to ground with its own current
+  (:mod:`gridforming.dynamic`, ``fault_buses``).  It used to be a static shunt -j/x, which at a
+  node with capacitance C_j gave an undamped mode near w0 / (x C_j), about 1e7 1/s; resolving it
+  took Rodas4 11.7k of 13.6k steps at N = 100 with r = 0, hence r = x here.  With the RL element a
+  reactance-only fault costs about the same as r = x (N = 100: 2309 steps at r = 0, x = 1e-3;
+  2421 at x = 1e-4; 2201 at r = x = 1e-3).  The default is kept so the numbers stay comparable.
 
 Methods (same ``--rtol`` / ``--atol`` for all; default 1e-4 / 1e-6: states are pu of order 1, the
 output-grid differences against the reference are printed in the table, so the accuracy reached
@@ -573,7 +574,7 @@ def apply_events_at(system, form, z, pending, tn):
         system.set_network(ctx.net_state)
     elif changed:
         system.update_sources(ctx.net_state)
-    form = DynamicForm(system)
+    form = DynamicForm(system, fault_buses=form.fault_buses)
     if changed:
         z = form.consistent(tn, z)
     return form, z, rest
@@ -585,7 +586,7 @@ def drive(case, args, bus, method: str, rtol, atol, budget_s=np.inf) -> dict:
     deadline = t_start + budget_s
     events = scenario_events(args, bus)
     system = make_system(case, args)
-    form = DynamicForm(system)
+    form = DynamicForm(system, fault_buses=[bus])
     z = form.initial_state(system.x0)
     sig0 = form.signals(np.zeros(1), z[None, :])[0]
     grid = output_grid(args, events, form.n)
@@ -713,13 +714,13 @@ def _step_vector_ops(x, f0, K, fu, ft, mass, u, r, xn, err, tab, h, rtol, atol, 
 def kernel_profile(case, args, bus) -> dict:
     """Per-call times of Rodas4's parts on the fault-on form at a perturbed fault-on state."""
     system = make_system(case, args)
-    form = DynamicForm(system)
+    form = DynamicForm(system, fault_buses=[bus])
     z = form.initial_state(system.x0)
     ctx = EventContext(system, z[: system.nx], args.t_fault)
     scenario_events(args, bus)[0].expand()[0].apply(ctx)
     system.set_params(ctx.P)
     system.set_network(ctx.net_state)
-    form = DynamicForm(system)
+    form = DynamicForm(system, fault_buses=[bus])
     z = z + 1e-3 * np.random.default_rng(3).standard_normal(form.n)
     indptr, indices, n = form.pattern
     t0 = time.perf_counter()
@@ -931,7 +932,7 @@ def main(argv=None) -> int:
         t_case = time.perf_counter() - t0
         bus = args.fault_bus or central_bus(case)
         system = make_system(case, args)
-        form = DynamicForm(system)
+        form = DynamicForm(system, fault_buses=[bus])
         obs = Observables(system)
         names = form.names
         block = {"N": n, "states": form.n, "nx": form.nx, "elements": form.n_elements,

@@ -272,3 +272,47 @@ def test_setpoint_event_reaches_the_dynamic_form(rand_case):
                     atol=1e-9, network="dynamic")
     assert abs(a.signal("P", name)[-1] - 0.05) < 1e-3
     assert np.max(np.abs(d.signal("P")[-1] - a.signal("P")[-1])) < 1e-5
+
+
+def test_fault_is_an_inductor_on_the_dynamic_network():
+    """A reactance-only bolted fault (r = 0, x = 1e-3 pu) at a charged bus of mesh(10): as a static
+    susceptance -j/x it would add an undamped mode near w0 / (x C_j) (~1e7 1/s); as the RL fault
+    element (its current a state) the fastest mode is the physical LC ringing w0 / sqrt(x C_j).
+    In a run the fault current settles to V_bus / z_f, and it is zero before and after."""
+    case = gf.load_case("mesh", n=10, seed=0, c_nf_per_km=273)
+    bus = case.buses.names[5]
+    ev = BusFault(0.0, bus, r=0.0, x=1e-3, duration=1.0)
+    sysm = System(case, "dvoc")
+    _apply(sysm, sysm.x0, ev)
+    static = DynamicForm(sysm)  # the fault bus not allocated: a static shunt
+    rl = DynamicForm(sysm, fault_buses=[bus])
+    assert rl.n == static.n + 2 and f"fault {bus}.i_d" in rl.names
+    assert _fd_check(rl, 0.0, rl.initial_state(sysm.x0) + 1e-3) < 1e-7
+    lam = {}
+    for name, form in (("static", static), ("rl", rl)):
+        z = form.initial_state(sysm.x0)
+        lam[name] = np.max(np.abs(np.linalg.eigvals(form.jacobian(0.0, z).toarray())))
+    healthy = DynamicForm(System(case, "dvoc"))
+    lam["healthy"] = np.max(np.abs(np.linalg.eigvals(
+        healthy.jacobian(0.0, healthy.initial_state(sysm.x0)).toarray())))
+    j = int(np.flatnonzero(rl.node_bus == case.bus_index(bus))[0])
+    c_j = rl.capacitance[j]
+    assert lam["static"] > 0.5 * case.w0 / (1e-3 * c_j)  # the spurious mode
+    assert lam["rl"] < 1.5 * lam["healthy"] < 0.1 * lam["static"]  # no mode faster than the cables
+    # a whole run: zero fault current outside the fault; inside it the current obeys the inductor's
+    # (x / w0) di/dt = v - (r + j x) i (central differences of the 0.1 ms output), with a 50 Hz
+    # (dq-frame) dc-offset part that a static shunt could not carry
+    zf = complex(3e-4, 1e-3)
+    run = gf.simulate(case, "dvoc", network="dynamic", solver="rodas4", rtol=1e-7, atol=1e-9, t_end=0.4,
+                      dt_out=1e-4, events=[BusFault(0.1, bus, r=zf.real, x=zf.imag, duration=0.15)])
+    k = run.state_names.index(f"fault {bus}.i_d")
+    i_f = run.x[:, k] + 1j * run.x[:, k + 1]
+    kv = run.state_names.index(f"bus {bus}.v_d")
+    v = run.x[:, kv] + 1j * run.x[:, kv + 1]
+    t = run.t
+    assert np.all(i_f[t < 0.1] == 0) and np.max(np.abs(i_f[t > 0.3])) < 1e-12
+    m = np.flatnonzero((t > 0.12) & (t < 0.24))
+    lhs = zf.imag / case.w0 * (i_f[m + 1] - i_f[m - 1]) / (t[m + 1] - t[m - 1])
+    rhs = v[m] - zf * i_f[m]
+    assert np.max(np.abs(lhs - rhs)) < 1e-2 * np.max(np.abs(lhs))
+    assert np.max(np.abs(lhs)) > 0.05 * np.max(np.abs(zf * i_f[m]))  # a real inductor transient

@@ -55,6 +55,8 @@ class NetworkState:
     src_phase: np.ndarray
     src_dw: np.ndarray
     src_t_ref: np.ndarray
+    fault_y: np.ndarray  # per-bus fault admittance (BusFault), system pu: a shunt here, an RL
+    # element to ground on the dynamic network (gridforming.dynamic)
 
     def copy(self) -> NetworkState:
         return NetworkState(*(np.array(getattr(self, f)) for f in self.__dataclass_fields__))
@@ -71,7 +73,8 @@ class AlgebraicNetwork:
         self.case = case
         self.nodes = nm
         Y = build_augmented(
-            case, bus_shunt=state.bus_shunt, branch_on=state.branch_on, conv_on=state.conv_on, nodes=nm
+            case, bus_shunt=state.bus_shunt + state.fault_y, branch_on=state.branch_on,
+            conv_on=state.conv_on, nodes=nm
         ).tocsr()
         fixed = np.zeros(nm.n, bool)
         fixed[nm.src_node] = True
@@ -218,6 +221,7 @@ def initial_network_state(case: Case) -> NetworkState:
         src_phase=np.zeros(ns),
         src_dw=np.zeros(ns),
         src_t_ref=np.zeros(ns),
+        fault_y=np.zeros(len(case.buses), complex),
     )
 
 
