@@ -326,29 +326,6 @@ class BusFault(Event):
 
 
 @dataclass(frozen=True)
-class FaultShunt(Event):
-    """Adds g + jb to a bus's fault admittance (NetworkState.fault_y; BusFault's primitive).  The
-    algebraic network treats it as a shunt; the dynamic network as an RL element r + jx = 1/y to
-    ground with its own current state (an inductor, not a static susceptance)."""
-
-    bus: str = ""
-    g: float = 0.0
-    b: float = 0.0
-    kind = "fault_shunt"
-
-    def check(self, case):
-        case.bus_index(self.bus)
-
-    def apply(self, ctx):
-        k = ctx.case.bus_index(self.bus)
-        y = ctx.net_state.fault_y[k] + complex(self.g, self.b)
-        if abs(y) < 1e-9 * max(abs(complex(self.g, self.b)), 1.0):
-            y = 0j  # a cleared fault: exactly zero (its element goes out of service)
-        ctx.net_state.fault_y[k] = y
-        ctx.refactor = True
-
-
-@dataclass(frozen=True)
 class BusShunt(Event):
     bus: str = ""
     g: float = 0.0
@@ -360,6 +337,23 @@ class BusShunt(Event):
 
     def apply(self, ctx):
         ctx.net_state.bus_shunt[ctx.case.bus_index(self.bus)] += complex(self.g, self.b)
+        ctx.refactor = True
+
+
+@dataclass(frozen=True)
+class FaultShunt(BusShunt):
+    """Adds g + jb to a bus's fault admittance (NetworkState.fault_y; BusFault's primitive).  The
+    algebraic network treats it as a shunt; the dynamic network as an RL element r + jx = 1/y to
+    ground with its own current state (an inductor, not a static susceptance)."""
+
+    kind = "fault_shunt"
+
+    def apply(self, ctx):
+        k = ctx.case.bus_index(self.bus)
+        y = ctx.net_state.fault_y[k] + complex(self.g, self.b)
+        if abs(y) < 1e-9 * max(abs(complex(self.g, self.b)), 1.0):
+            y = 0j  # a cleared fault: exactly zero (its element goes out of service)
+        ctx.net_state.fault_y[k] = y
         ctx.refactor = True
 
 

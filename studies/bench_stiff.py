@@ -17,12 +17,14 @@ Why these defaults (each was measured with this code base, see the notes printed
   cables *without* charging by default (``c_nf_per_km = 0``): then every node has zero capacitance,
   ``DynamicForm.mass_diag`` has 2 zeros per node and the model is an index-1 DAE, which scipy's
   ``solve_ivp`` (no mass matrix) cannot take.  With charging every node has C_j > 0 and every
-  series element x > 0, so ``mass_diag`` is all ones (checked and printed per N) and the DAE is the
-  ODE z' = F(t, z): scipy gets exactly Rodas4's right-hand side and Jacobian.  With
-  ``--c-nf-per-km 0`` the scipy methods integrate the ODE with the algebraic node voltages
+  series element x > 0, so ``mass_diag`` is all ones except the fault element's current while no
+  fault is applied (out of service: the row 0 = -i) and during the fault the DAE is the ODE
+  z' = F(t, z): scipy gets exactly Rodas4's right-hand side and Jacobian.  Outside the fault, and
+  with ``--c-nf-per-km 0``, the scipy methods integrate the ODE with the algebraic components
   eliminated exactly (their rows are linear with constant coefficients: z_a = S z_d, checked
-  numerically; see :class:`Reduced`), a smaller system than Rodas4's.
-* ``--limiter saturation``: with ``saturation+virtual-impedance`` the dynamic-network run does not
+  numerically; see :class:`Reduced`), a slightly smaller system than Rodas4's.
+* ``--limiter saturation``: with ``saturation+virtual-impedance`` (and ``tau_vi = 0``, the default:
+  the virtual impedance on the instantaneous current) the dynamic-network run does not
   survive the fault (measured at N = 100: dvoc at rtol 1e-4 and 1e-6 with line charging and at 1e-4
   without, ph-lvoc at 1e-4 with charging): after the fault every converter stays saturated until
   t_end, |v_c| between 0.2 and 2.2 pu, frequency signals off by ~1.8 kHz; the same case on the
@@ -30,7 +32,9 @@ Why these defaults (each was measured with this code base, see the notes printed
   below the minimum, |v_c| at 28 pu).  The Jacobian agrees with finite differences in these states
   (saturation and virtual impedance active), so this is the model's behaviour, not the solver's.
   Circular current-reference saturation alone recovers (all converters out of saturation, |v_c|
-  within 1e-2 pu of the pre-fault values).  The table's ``recov`` column checks every run.
+  within 1e-2 pu of the pre-fault values).  So does ``saturation+virtual-impedance`` with the
+  current low-passed, ``tau_vi = 0.01`` (README, current limiting).  The table's ``recov`` column
+  checks every run.
 * ``--fault-r 1e-3 --fault-x 1e-3`` (|z_f| = 1.4e-3 pu on the 1 MVA base: a near-bolted fault).
   On the dynamic network the fault is an RL element to ground with its own current
   (:mod:`gridforming.dynamic`, ``fault_buses``).  It used to be a static shunt -j/x, which at a
@@ -945,8 +949,9 @@ def main(argv=None) -> int:
         print(f"\nN = {n}: {block['states']} states ({block['nx']} converter, {2 * block['elements']} "
               f"element-current, {2 * block['nodes']} node-voltage); fault at bus {bus}; mass_diag "
               + ("all ones: an ODE, scipy gets z' = F(t, z) directly" if block["mass_all_ones"] else
-                 f"has {block['mass_zeros']} zeros (nodes without capacitance): a DAE; scipy gets the "
-                 "ODE with the algebraic node voltages eliminated"))
+                 f"has {block['mass_zeros']} zeros (nodes without capacitance, elements out of "
+                 "service such as the fault element before the fault): a DAE; scipy gets the ODE with "
+                 "these algebraic components eliminated"))
         sys.stdout.flush()
         # (a)
         a = bc.best_of(lambda case=case, bus=bus: run_rodas(case, args, bus, args.rtol, args.atol),

@@ -209,6 +209,24 @@ def test_van_der_pol_stiff_against_scipy_radau():
     assert res.counters["steps"] < 5000
 
 
+def _radau_reference(prob, x0, t_out):
+    """scipy Radau at rtol 1e-10 on the same kernels (sparse Jacobian), at t_out, from t = 0."""
+    n = prob.n
+
+    def rhs(t, x):
+        dx = np.empty_like(x)
+        _f(t, x, dx, prob.kernel[1])
+        return dx
+
+    def jac(t, x):
+        vals = np.empty(len(prob.jac_pattern[1]))
+        _j(t, x, vals, prob.kernel[1])
+        return sp.csc_matrix((vals, prob.jac_pattern[1], prob.jac_pattern[0]), shape=(n, n))
+
+    return solve_ivp(rhs, (0.0, float(t_out[-1])), x0, method="Radau", jac=jac, rtol=1e-10, atol=1e-12,
+                     t_eval=t_out).y.T
+
+
 def test_sparse_stiff_system_with_fill_in_against_radau():
     """A 10 x 10 grid (n = 100): the static LU has fill-in; compare with scipy Radau (sparse J)."""
     m, D = 10, 500.0
@@ -221,18 +239,7 @@ def test_sparse_stiff_system_with_fill_in_against_radau():
     res = s.integrate(prob, 0.0, 1.0, x0, t_out)
     assert res.status == 0
 
-    def rhs(t, x):
-        dx = np.empty_like(x)
-        _f(t, x, dx, prob.kernel[1])
-        return dx
-
-    def jac(t, x):
-        vals = np.empty(len(prob.jac_pattern[1]))
-        _j(t, x, vals, prob.kernel[1])
-        return sp.csc_matrix((vals, prob.jac_pattern[1], prob.jac_pattern[0]), shape=(m * m, m * m))
-
-    ref = solve_ivp(rhs, (0.0, 1.0), x0, method="Radau", jac=jac, rtol=1e-10, atol=1e-12,
-                    t_eval=t_out).y.T
+    ref = _radau_reference(prob, x0, t_out)
     assert np.max(np.abs(res.x_out - ref)) < 1e-5 * np.max(np.abs(ref))
     # explicit methods need h < 2.8 / (8 D): > 1400 steps
     assert res.counters["steps"] < 400 and res.counters["rejected"] < 10
@@ -432,18 +439,7 @@ def test_ros34pw2_reuses_jacobian_and_lu_on_a_sparse_stiff_system():
     res = Ros34pw2(1e-6, 1e-8).integrate(prob, 0.0, 1.0, x0, t_out)
     assert res.status == 0
 
-    def rhs(t, x):
-        dx = np.empty_like(x)
-        _f(t, x, dx, prob.kernel[1])
-        return dx
-
-    def jac(t, x):
-        vals = np.empty(len(prob.jac_pattern[1]))
-        _j(t, x, vals, prob.kernel[1])
-        return sp.csc_matrix((vals, prob.jac_pattern[1], prob.jac_pattern[0]), shape=(m * m, m * m))
-
-    ref = solve_ivp(rhs, (0.0, 1.0), x0, method="Radau", jac=jac, rtol=1e-10, atol=1e-12,
-                    t_eval=t_out).y.T
+    ref = _radau_reference(prob, x0, t_out)
     assert np.max(np.abs(res.x_out - ref)) < 1e-5 * np.max(np.abs(ref))
     c = res.counters
     assert c["lu"] < 0.8 * c["steps"] and c["jac"] < 0.8 * c["steps"], c
