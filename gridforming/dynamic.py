@@ -69,7 +69,7 @@ from .errors import InputError
 from .network.algebraic import source_voltages
 from .results import SIGNAL_UNITS, SIGNALS
 from .solvers.rosenbrock import register_entry, ros_core
-from .system import _real_block, port_signals
+from .system import port_signals
 
 # endpoint kinds of a series element (GROUND: the to-end of a fault element, voltage 0)
 NODE, SOURCE, CONV, GROUND = 0, 1, 2, 3
@@ -301,64 +301,68 @@ class DynamicForm(CompiledForm):
         n = nx + 2 * ne + 2 * nn
         eb = nx
         nb0 = nx + 2 * ne
-        rr, cc, vv = [], [], []
-
-        def add(r0, c0, c):
-            blk = _real_block(complex(c))
-            for p in range(2):
-                for q in range(2):
-                    rr.append(r0 + p)
-                    cc.append(c0 + q)
-                    vv.append(blk[p, q])
-
-        def col_of(kind, idx):
-            if kind == NODE:
-                return nb0 + 2 * idx
-            if kind == CONV:
-                return int(sa.off[idx])
-            return -1
-
-        for e in range(ne):
-            add(eb + 2 * e, eb + 2 * e, ai[e])
-            for kind, idx, c in ((fk[e], fi[e], af[e]), (tk[e], ti[e], at[e])):
-                cj = col_of(kind, idx)
-                if cj >= 0:
-                    add(eb + 2 * e, cj, c)
-            if fk[e] == NODE:
-                add(nb0 + 2 * fi[e], eb + 2 * e, cf[e])
-            if tk[e] == NODE:
-                add(nb0 + 2 * ti[e], eb + 2 * e, ct[e])
-        for j in range(nn):
-            add(nb0 + 2 * j, nb0 + 2 * j, -ysc[j])
-        Cm = sp.coo_matrix((np.asarray(vv, float), (np.asarray(rr, np.int64), np.asarray(cc, np.int64))),
-                           shape=(n, n)).tocsc()
+        # network entries as complex 2x2 blocks (row, col, value), expanded to real entries at once
+        br_, bc_, bv_ = [], [], []
+        E = np.arange(ne)
+        eb_rows = eb + 2 * E
+        br_.append(eb_rows)
+        bc_.append(eb_rows)
+        bv_.append(ai.astype(complex))
+        for kind, idx, coef in ((fk, fi, af), (tk, ti, at)):
+            cols = np.where(kind == NODE, nb0 + 2 * idx,
+                            np.where(kind == CONV, np.asarray(sa.off)[np.where(kind == CONV, idx, 0)], -1))
+            m = cols >= 0
+            br_.append(eb_rows[m])
+            bc_.append(cols[m])
+            bv_.append(np.asarray(coef, complex)[m])
+        for kind, idx, coef in ((fk, fi, cf), (tk, ti, ct)):
+            m = kind == NODE
+            br_.append(nb0 + 2 * idx[m])
+            bc_.append(eb_rows[m])
+            bv_.append(coef[m])
+        J = np.arange(nn)
+        br_.append(nb0 + 2 * J)
+        bc_.append(nb0 + 2 * J)
+        bv_.append(-ysc.astype(complex))
+        R0, C0, V0 = (np.concatenate(br_).astype(np.int64), np.concatenate(bc_).astype(np.int64),
+                      np.concatenate(bv_))
+        # _real_block(c) = [[Re, -Im], [Im, Re]]
+        rr = np.concatenate([R0, R0, R0 + 1, R0 + 1])
+        cc = np.concatenate([C0, C0 + 1, C0, C0 + 1])
+        vv = np.concatenate([V0.real, -V0.imag, V0.imag, V0.real])
+        Cm = sp.coo_matrix((vv, (rr, cc)), shape=(n, n)).tocsc()
         Cm.sum_duplicates()
         Cm.sort_indices()
-        vr, vc, vk, ve, vkind = [], [], [], [], []
+        # controller (variable) entries: every converter's full block and its coupling-current columns
         NS = int(sa.Jxx.shape[1])
-        for k in range(nc):
-            o = int(sa.off[k])
-            m = int(system.ns[k])
-            for p in range(m):
-                for q in range(m):
-                    vr.append(o + p)
-                    vc.append(o + q)
-                    vk.append(k)
-                    ve.append(p * NS + q)
-                    vkind.append(0)
-            for p in range(m):
-                for q in range(2):
-                    vr.append(o + p)
-                    vc.append(eb + 2 * int(cel[k]) + q)
-                    vk.append(k)
-                    ve.append(2 * p + q)
-                    vkind.append(1)
+        ns_k = np.asarray(system.ns, np.int64)
+        off_k = np.asarray(sa.off, np.int64)
+        vr, vc, vk, ve, vkind = [], [], [], [], []
+        for m in np.unique(ns_k):
+            ks = np.flatnonzero(ns_k == m)
+            P, Q = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
+            P, Q = P.ravel(), Q.ravel()
+            vr.append((off_k[ks][:, None] + P).ravel())
+            vc.append((off_k[ks][:, None] + Q).ravel())
+            vk.append(np.repeat(ks, m * m))
+            ve.append(np.tile(P * NS + Q, len(ks)))
+            vkind.append(np.zeros(len(ks) * m * m, np.int64))
+            P2, Q2 = np.meshgrid(np.arange(m), np.arange(2), indexing="ij")
+            P2, Q2 = P2.ravel(), Q2.ravel()
+            vr.append((off_k[ks][:, None] + P2).ravel())
+            vc.append((eb + 2 * cel[ks][:, None] + Q2).ravel())
+            vk.append(np.repeat(ks, 2 * m))
+            ve.append(np.tile(2 * P2 + Q2, len(ks)))
+            vkind.append(np.ones(len(ks) * 2 * m, np.int64))
+        cat = (lambda L: np.concatenate(L).astype(np.int64) if L else np.zeros(0, np.int64))  # noqa: E731
+        vr, vc, vk, ve, vkind = cat(vr), cat(vc), cat(vk), cat(ve), cat(vkind)
         Cc = Cm.tocoo()
-        allr = np.concatenate([Cc.row.astype(np.int64), np.asarray(vr, np.int64)])
-        allc = np.concatenate([Cc.col.astype(np.int64), np.asarray(vc, np.int64)])
+        allr = np.concatenate([Cc.row.astype(np.int64), vr])
+        allc = np.concatenate([Cc.col.astype(np.int64), vc])
         keys = allc * n + allr
-        ukeys = np.unique(keys)
-        if len(ukeys) != len(keys):
+        order = np.argsort(keys, kind="stable")
+        ukeys = keys[order]
+        if len(ukeys) > 1 and np.any(ukeys[1:] == ukeys[:-1]):
             raise RuntimeError("controller entries overlap network entries in the dynamic pattern")
         sr = (ukeys % n).astype(np.int64)
         sc = (ukeys // n).astype(np.int64)
@@ -366,12 +370,11 @@ class DynamicForm(CompiledForm):
         np.add.at(indptr, sc + 1, 1)
         indptr = np.cumsum(indptr)
         self.pattern = (indptr, sr, n)
-        pos = np.searchsorted(ukeys, keys)
+        pos = np.empty(len(keys), np.int64)
+        pos[order] = np.arange(len(keys))
         nconst = len(Cc.data)
         const_pos = pos[:nconst].astype(np.int64)
         vpos = pos[nconst:]
-        vk, ve, vkind = (np.asarray(vk, np.int64), np.asarray(ve, np.int64),
-                         np.asarray(vkind, np.int64))
         posA = -np.ones((nc, NS * NS), np.int64)
         posI = -np.ones((nc, 2 * NS), np.int64)
         posA[vk[vkind == 0], ve[vkind == 0]] = vpos[vkind == 0]
