@@ -13,12 +13,16 @@ continues from the old z):
   z_c in system pu (z_c,rating * S_base / S_rated), tau = 1; a tripped converter's coupling is
   out of service like a branch (i = 0);
 * one Thevenin impedance per source with z != 0, from the fixed internal voltage v_s(t) to its bus;
-* one fault element per bus in ``fault_buses`` (the buses of a run's BusFault events, so the layout
-  is the same before, during and after a fault), from the bus to ground with z_f = 1 /
-  NetworkState.fault_y: with x_f > 0 an inductor with its own current state (a static susceptance
-  -j/x_f at a charged node would instead give an undamped mode near w0 / (x_f C_j) - w0, ~1e7 1/s
-  for a bolted fault); out of service (i = 0) while no fault is applied.  A fault at a bus not in
-  ``fault_buses`` (or a capacitive one) stays a static shunt.
+* one fault element per bus in ``fault_buses`` (bus names, or indices as ints: the buses of a run's
+  BusFault events, so the layout is the same before, during and after a fault), from the bus to
+  ground with z_f = 1 / NetworkState.fault_y: at a node with capacitance and with x_f > 0 an
+  inductor with its own current state (a static susceptance -j/x_f there would instead give an
+  undamped mode near w0 / (x_f C_j) - w0, ~1e7 1/s for a bolted fault); out of service (i = 0)
+  while no fault is applied.  A fault at a node without capacitance (which is then algebraic with
+  the fault as its shunt), a capacitive fault, or one at a bus not in ``fault_buses`` stays a static
+  shunt; ideal-source buses have no node (a fault there changes nothing, in both forms).
+  Several faults at one bus share its element, z_f = 1 / (sum of their admittances): exact at
+  steady state; when one of them clears, the element keeps the whole current.
 
 Element e (MODEL.md 2, item 2, with the tap; row scaled by w0 / x so its mass entry is 1):
 
@@ -229,28 +233,13 @@ class DynamicForm(CompiledForm):
             if src.z[s] != 0:
                 el.append((f"source {src.names[s]}", SOURCE, s, *bus_end(src.bus[s]), 1.0 + 0j,
                            src.z[s].real, src.z[s].imag, True))
-        fy = np.asarray(getattr(st, "fault_y", np.zeros(nb_)), complex)
-        static_fault = fy.copy()  # what stays a shunt (see the module docstring)
-        self.fault_buses = []
-        for name in fault_buses:
-            b = case.bus_index(name) if isinstance(name, str) else int(name)
-            if node_of[b] < 0 or b in self.fault_buses:
-                continue
-            self.fault_buses.append(b)
-            zf = 1.0 / fy[b] if fy[b] != 0 else 0j
-            on = fy[b] != 0 and zf.imag >= 0
-            if on:
-                static_fault[b] = 0.0
-            el.append((f"fault {case.buses.names[b]}", NODE, int(node_of[b]), GROUND, 0, 1.0 + 0j,
-                       zf.real if on else 0.0, zf.imag if on else 0.0, bool(on)))
-        ne = len(el)
-        # node shunts and capacitances
+        # node shunts and (physical) capacitances
         y = np.zeros(nb_, complex)
         C = np.zeros(nb_)
         if len(case.shunts):
             np.add.at(y, case.shunts.bus, case.shunts.y)
             np.add.at(C, case.shunts.bus, np.maximum(case.shunts.y.imag, 0.0))
-        y += np.asarray(st.bus_shunt, complex) + static_fault
+        y += np.asarray(st.bus_shunt, complex)
         for m in range(len(br)):
             if on_br[m]:
                 a2 = abs(br.tap[m]) ** 2
@@ -258,6 +247,25 @@ class DynamicForm(CompiledForm):
                 y[br.t[m]] += 0.5j * br.b[m]
                 C[br.f[m]] += max(br.b[m], 0.0) * 0.5 / a2
                 C[br.t[m]] += max(br.b[m], 0.0) * 0.5
+        # fault elements (module docstring): an inductive fault at a node with capacitance is an RL
+        # element; otherwise (no capacitance: the node is algebraic with the fault as its shunt, not
+        # regularized; a capacitive fault; a bus not in fault_buses) the fault stays a shunt
+        fy = np.asarray(getattr(st, "fault_y", np.zeros(nb_)), complex)
+        static_fault = fy.copy()
+        self.fault_buses = []
+        for name in fault_buses:
+            b = case.bus_index(name) if isinstance(name, str) else int(name)
+            if node_of[b] < 0 or b in self.fault_buses:
+                continue  # an ideal-source bus: its voltage is fixed, a fault there has no effect
+            self.fault_buses.append(b)
+            zf = 1.0 / fy[b] if fy[b] != 0 else 0j
+            on = fy[b] != 0 and zf.imag > 0 and C[b] > 0
+            if on:
+                static_fault[b] = 0.0
+            el.append((f"fault {case.buses.names[b]}", NODE, int(node_of[b]), GROUND, 0, 1.0 + 0j,
+                       zf.real if on else 0.0, zf.imag if on else 0.0, bool(on)))
+        ne = len(el)
+        y += static_fault
         yn, Cn = y[node_bus], C[node_bus].copy()
         # regularization: a node with neither capacitance nor shunt joined only by inductive elements
         # would make the DAE index 2; it gets the dynamic-only capacitance c_reg (not part of y_j,

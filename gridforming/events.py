@@ -12,6 +12,10 @@ Text form (CLI ``--event``): ``KIND@T[:key=value,...]``, e.g.
 ``phase@0.5:deg=15``, ``freq@1:df=0.2``, ``load@1:load=L3,scale=1.2``,
 ``trip@1:branch=l7``, ``reclose@1.2:branch=l7``,
 ``fault@1:bus=5,r=0,x=0.001,duration=0.15``, ``convtrip@2:converter=c3``.
+
+Stored runs list the primitives the events expand into, e.g. a fault as two ``fault_shunt``
+records (``FaultShunt``: the fault admittance on, then off; a generic ``bus_shunt`` is a
+``BusShunt``).
 """
 
 from __future__ import annotations
@@ -350,9 +354,11 @@ class FaultShunt(BusShunt):
 
     def apply(self, ctx):
         k = ctx.case.bus_index(self.bus)
-        y = ctx.net_state.fault_y[k] + complex(self.g, self.b)
-        if abs(y) < 1e-9 * max(abs(complex(self.g, self.b)), 1.0):
-            y = 0j  # a cleared fault: exactly zero (its element goes out of service)
+        old = ctx.net_state.fault_y[k]
+        dy = complex(self.g, self.b)
+        y = old + dy
+        if abs(y) <= 1e-12 * (abs(old) + abs(dy)):
+            y = 0j  # a cleared fault (round-off only): exactly zero, its element goes out of service
         ctx.net_state.fault_y[k] = y
         ctx.refactor = True
 

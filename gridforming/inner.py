@@ -172,6 +172,9 @@ def setup(case, idx: np.ndarray, values: dict, mode: int, n_outer: int, v: np.nd
     rows[:, I_SAT] = 1.0 if "saturation" in lim else 0.0
     rows[:, I_VI] = 1.0 if "virtual-impedance" in lim else 0.0
     name = case.converters.names[idx[0]]
+    if vals["tau_vi"] > 0 and not rows[0, I_VI]:
+        raise InputError(f'converter "{name}": tau_vi filters the current of the virtual-impedance '
+                         f'limiter, which limiter "{lim}" does not have; got tau_vi = {vals["tau_vi"]}')
     if rows[0, I_VI] and vals["i_th"] >= vals["i_max"]:
         raise InputError(f'converter "{name}": i_th must be < i_max for the virtual-impedance limiter, '
                          f'got i_th = {vals["i_th"]}, i_max = {vals["i_max"]}')
@@ -287,8 +290,9 @@ def _vi_pos(P, kk, o, sh):
 
 @nb.njit(cache=True, nogil=True, inline="always")
 def _vi_current(P, kk, x, pf, ix, iy):
-    """The current the virtual impedance acts on: i_f (states at pf) if tau_vi > 0, else i."""
-    if P[kk, ICOL0 + I_TAUI] > 0.0:
+    """The current the virtual impedance acts on: i_f (states at pf) if the filter exists (virtual
+    impedance on and tau_vi > 0), else i."""
+    if P[kk, ICOL0 + I_VI] != 0.0 and P[kk, ICOL0 + I_TAUI] > 0.0:
         return x[pf], x[pf + 1]
     return ix, iy
 

@@ -19,7 +19,7 @@ import numpy as np
 from . import __version__, inner
 from .case import Case
 from .errors import InputError, SimulationError
-from .events import Event, EventContext
+from .events import Event, EventContext, FaultShunt
 from .network.algebraic import NetworkState
 from .results import Run
 from .solvers import Problem, make_solver
@@ -123,7 +123,7 @@ def simulate(
     prim.sort(key=lambda e: e.t)
     ev_times = sorted({e.t for e in prim if e.t <= t_end})
     # the dynamic network gives every faulted bus an RL fault element (a fixed state layout)
-    fault_buses = sorted({case.bus_index(e.bus) for e in prim if e.kind == "fault_shunt"})
+    fault_buses = sorted({case.bus_index(e.bus) for e in prim if isinstance(e, FaultShunt)})
     x = system.x0.copy() if x0 is None else np.asarray(x0, float).copy()
     if network not in ("algebraic", "dynamic"):
         raise InputError(f'network must be "algebraic" or "dynamic", got {network!r}')

@@ -155,7 +155,8 @@ def eliminate_algebraic(J: sp.spmatrix, nx: int) -> np.ndarray:
     return Jxx
 
 
-def linearize(system, x: np.ndarray | None = None, t: float = 0.0, form: str = "auto") -> Linearization:
+def linearize(system, x: np.ndarray | None = None, t: float = 0.0, form: str = "auto",
+              fault_buses=()) -> Linearization:
     """State matrix A = df/dx of ``system`` at (t, x) (default: the dispatch :attr:`System.x0`).
 
     ``form``: ``"ode"`` (dense :meth:`System.jac_ode`), ``"dae"`` (sparse
@@ -165,12 +166,14 @@ def linearize(system, x: np.ndarray | None = None, t: float = 0.0, form: str = "
     ``network`` gradient mode, whose DAE Jacobian is not available; dae
     above).  Both forms give the same A.  A point that is not an
     equilibrium is linearized all the same, with a warning
-    (:attr:`Linearization.residual`).
+    (:attr:`Linearization.residual`).  ``form="dynamic"``: the dynamic network
+    (:class:`~gridforming.dynamic.DynamicForm`); ``fault_buses`` as there (a state of a
+    dynamic run with BusFault events carries the fault elements: pass the faulted buses).
     """
     if form not in ("auto", "ode", "dae", "dynamic"):
         raise InputError(f'form must be "auto", "ode", "dae" or "dynamic", got {form!r}')
     if form == "dynamic":
-        return _linearize_dynamic(system, x, float(t))
+        return _linearize_dynamic(system, x, float(t), fault_buses)
     x = system.x0.copy() if x is None else np.asarray(x, float).copy()
     if x.shape != (system.nx,):
         raise InputError(f"x must have {system.nx} entries, got shape {x.shape}")
@@ -194,21 +197,23 @@ def linearize(system, x: np.ndarray | None = None, t: float = 0.0, form: str = "
                          converters=convs, controllers=list(system.controller_names))
 
 
-def _linearize_dynamic(system, z, t: float) -> Linearization:
+def _linearize_dynamic(system, z, t: float, fault_buses=()) -> Linearization:
     """A of the dynamic-network DAE (:class:`~gridforming.dynamic.DynamicForm`): the mass-1
     components (controller states, inductor currents, charged node voltages) are the states,
     the mass-0 ones (resistive elements, uncharged nodes) are eliminated."""
     from .dynamic import DynamicForm
 
-    dyn = DynamicForm(system)
+    dyn = DynamicForm(system, fault_buses=fault_buses)
     if z is None:
         z = dyn.initial_state(system.x0, t)
     z = np.asarray(z, float).copy()
     if z.shape == (system.nx,):
         z = dyn.initial_state(z, t)
     if z.shape != (dyn.n,):
+        hint = ("; a dynamic run with BusFault events has 2 fault-element states per faulted bus: "
+                "pass fault_buses" if z.ndim == 1 and z.shape[0] > dyn.n and not fault_buses else "")
         raise InputError(f"x must have {system.nx} (controller) or {dyn.n} (controller + network) "
-                         f"entries, got shape {z.shape}")
+                         f"entries, got shape {z.shape}{hint}")
     d = np.flatnonzero(dyn.mass_diag != 0.0)
     a = np.flatnonzero(dyn.mass_diag == 0.0)
     perm = np.concatenate([d, a])
@@ -477,9 +482,9 @@ def _in_span(r: np.ndarray, G: np.ndarray) -> bool:
 
 
 def small_signal(system, x: np.ndarray | None = None, t: float = 0.0, form: str = "auto",
-                 zero_tol: float | None = None) -> SmallSignal:
-    """``eigen(linearize(system, x, t, form), zero_tol)``."""
-    return eigen(linearize(system, x, t, form), zero_tol)
+                 zero_tol: float | None = None, fault_buses=()) -> SmallSignal:
+    """``eigen(linearize(system, x, t, form, fault_buses), zero_tol)``."""
+    return eigen(linearize(system, x, t, form, fault_buses), zero_tol)
 
 
 # ---------------------------------------------------------------------------

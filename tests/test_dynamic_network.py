@@ -316,3 +316,39 @@ def test_fault_is_an_inductor_on_the_dynamic_network():
     rhs = v[m] - zf * i_f[m]
     assert np.max(np.abs(lhs - rhs)) < 1e-2 * np.max(np.abs(lhs))
     assert np.max(np.abs(lhs)) > 0.05 * np.max(np.abs(zf * i_f[m]))  # a real inductor transient
+    # the run's state linearizes with the same fault elements (and says so without them)
+    with pytest.warns(RuntimeWarning, match="not an equilibrium"):  # 0.15 s after the clearing
+        ss = gf.small_signal(System(case, "dvoc"), run.x[-1], form="dynamic", fault_buses=[bus])
+    assert f"fault {bus}.i_d" not in ss.state_names  # out of service after clearing: eliminated
+    with pytest.raises(InputError, match="fault_buses"):
+        gf.small_signal(System(case, "dvoc"), run.x[-1], form="dynamic")
+
+
+def test_fault_at_an_uncharged_node_stays_a_shunt_and_overlapping_faults_clear_to_zero():
+    """cigre-lv's bus 21 has no capacitance (the dynamic form regularizes such nodes): an RL fault
+    element there would ring against the fictitious c_reg, so the fault stays the node's shunt
+    (the node is then algebraic, not regularized).  Two overlapping faults at one bus, a bolted
+    and a high-impedance one, leave exactly the second and then exactly zero."""
+    case = gf.load_case("cigre-lv")
+    sysm = System(case, "dvoc")
+    bus = "21"
+    b = case.bus_index(bus)
+    j = int(np.flatnonzero(DynamicForm(sysm).node_bus == b)[0])
+    assert j in DynamicForm(sysm).regularized
+    yf = 1.0 / complex(1e-3, 1e-3)
+    _apply(sysm, sysm.x0, BusFault(0.0, bus, r=1e-3, x=1e-3, duration=0.1))
+    form = DynamicForm(sysm, fault_buses=[bus])
+    e = form.element_names.index(f"fault {bus}")
+    assert np.all(form.mass_diag[form.nx + 2 * e: form.nx + 2 * e + 2] == 0.0)  # out of service
+    assert abs(form.shunt[j] - DynamicForm(System(case, "dvoc")).shunt[j] - yf) < 1e-9 * abs(yf)
+    assert j not in form.regularized
+    # overlapping faults at one bus (admittances 1e4 and 5e-6)
+    ctx = EventContext(System(case, "dvoc"), sysm.x0, 0.0)
+    prims = sorted([p for ev in (BusFault(0.1, bus, x=1e-4, duration=0.1),
+                                 BusFault(0.1, bus, r=2e5, x=0.0, duration=0.2)) for p in ev.expand()],
+                   key=lambda p: p.t)
+    seen = []
+    for p in prims:
+        p.apply(ctx)
+        seen.append(ctx.net_state.fault_y[b])
+    assert abs(seen[2] - 5e-6) < 1e-12 and seen[3] == 0.0

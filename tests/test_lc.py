@@ -201,6 +201,8 @@ def test_ideal_virtual_impedance_settles_within_limit(mv):
 
 
 def test_errors_name_the_element(smib):
+    with pytest.raises(InputError, match="tau_vi"):  # a filter for a limiter that is not there
+        gf.System(smib, "dvoc", fidelity="lc", params={"limiter": "saturation", "tau_vi": 0.01})
     with pytest.raises(InputError, match="fidelity must be one of"):
         gf.System(smib, "dvoc", fidelity="rlc")
     with pytest.raises(InputError, match="needs the lc fidelity"):

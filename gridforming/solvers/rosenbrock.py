@@ -54,17 +54,21 @@ Reuse policy (always on for ROS34PW2, option ``jac_reuse`` of Rodas4, default Fa
 accepted step whose proposed step factor is in [1, W_HOLD = 1.2] (and no rejection just before), h
 is held, so J and the LU of W stay valid and the next step costs only its stage RHS calls and
 triangular solves (Radau5's rule, Hairer & Wanner II, Sect. IV.8); at most W_MAX_AGE = 50 accepted
-steps in a row.  Any change of h or a rejection takes a fresh J.  For ROS34PW2, a W-method, this
+steps in a row.  Any change of h or a rejection takes a fresh J (ROS34PW2 refactors a clipped last
+step with the kept J, which a W-method allows).  For ROS34PW2, a W-method, this
 keeps the order (tested with a deliberately wrong J); Rodas4's order conditions assume the exact J,
 so with ``jac_reuse`` only the step-size controller keeps the error in check.  Measured on the stiff
 benchmark's mesh(1000) dynamic network (1 s, bus fault, rtol 1e-4): Rodas4 with reuse took 5 % more
 steps and a third of the LU factorizations, with a trajectory error no larger than without.
 
-Method ROS34PW2 (Rang & Angermann, BIT 45, 2005): order 3 with any approximation of J, embedded
-order 2, 4 stages, L-stable, stiffly accurate; coefficients in standard form transformed to the
-loop's variables by :func:`transformed_tableau`.  Dense output: cubic Hermite on x and x' = f/m
-(linear on algebraic rows).  Its lower order costs about twice Rodas4's steps at rtol 1e-4 on the
-stiff benchmark; it pays where the LU dominates a step.
+Method ROS34PW2 (Rang & Angermann, BIT 45, 2005): order 3 with any approximation of J for ODEs
+(for index-1 DAEs the algebraic rows' block of J must be exact; in gridforming's DAE and dynamic
+forms those rows are linear with constant coefficients within a segment, so a kept J has it
+exact), embedded order 2, 4 stages, L-stable, stiffly accurate; coefficients in standard form
+transformed to the loop's variables by :func:`transformed_tableau`.  Dense output: cubic Hermite
+on x and x' = f/m (linear on algebraic rows, which therefore meet their constraints only at the
+step ends).  Its lower order costs about twice Rodas4's steps at rtol 1e-4 on the stiff
+benchmark; it pays where the LU dominates a step.
 
 Like :mod:`.dopri5`, the loop :func:`ros_core` is inlined into entries: :func:`rodas4_integrate`
 (generic, compiled per process for each kernel pair) and cached entries bound to a kernel pair,
@@ -246,7 +250,8 @@ def ros_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, h
     gamma = tab[_META, 0]
     ns = int(tab[_META, 1])
     dense = int(tab[_META, 2])
-    wm = tab[_META, 3] != 0.0 or jac_reuse  # reuse J and the LU of W while h is held
+    wtab = tab[_META, 3] != 0.0  # a W-method: any J keeps its order
+    wm = wtab or jac_reuse  # reuse J and the LU of W while h is held
     expo = -1.0 / (tab[_META, 4] + 1.0)
     n = len(x0)
     x = x0.copy()
@@ -303,7 +308,7 @@ def ros_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, h
         if d1 <= 1e-15 and d2 <= 1e-15:
             h1 = max(1e-6, h * 1e-3)
         else:
-            h1 = (0.01 / max(d1, d2)) ** 0.2
+            h1 = (0.01 / max(d1, d2)) ** (1.0 / (tab[_META, 4] + 2.0))  # 1 / (order + 1)
         h = min(100 * h, h1)
         if not (h > 0.0 and np.isfinite(h)):
             h = 1e-6 * span
@@ -338,6 +343,8 @@ def ros_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, h
         if t + h >= t1 or t + 1.0000001 * h >= t1:
             h = t1 - t
             last = True
+        if stale and not wtab and h != h_lu:
+            have_jac = False  # Rodas4 (jac_reuse): a new h (e.g. the clipped last step) takes a fresh J
         if not have_jac:
             jfun(t, x, Jv, jargs)
             counters[_JAC] += 1
@@ -672,7 +679,6 @@ class Rodas4(_Rosenbrock):
     and LU every step.  Extra option ``jac_reuse`` (bool, default False; see the module docstring)."""
 
     name = "rodas4"
-    TAB = TABLEAU
     OPTIONS = _Rosenbrock.OPTIONS + ("jac_reuse",)
 
 
