@@ -210,9 +210,12 @@ def steady_state(row: np.ndarray, v: complex, i: complex) -> dict:
     return out
 
 
-def has_vi_filter(row: np.ndarray) -> bool:
-    """True if the converter (parameter row) carries the virtual impedance's current filter states."""
-    return bool(row[ICOL0 + I_VI] and row[ICOL0 + I_TAUI] > 0)
+def has_vi_filter(P: np.ndarray):
+    """True if the converter (parameter row; for a 2-D array, per row) carries the virtual
+    impedance's current filter states: the limiter is on and tau_vi > 0."""
+    P = np.asarray(P)
+    f = (P[..., ICOL0 + I_VI] != 0) & (P[..., ICOL0 + I_TAUI] > 0)
+    return bool(f) if f.ndim == 0 else f
 
 
 def _zv_py(r, i: complex) -> complex:
@@ -289,10 +292,16 @@ def _vi_pos(P, kk, o, sh):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
+def _filtered(P, kk):
+    """Compiled :func:`has_vi_filter` for converter kk."""
+    return P[kk, ICOL0 + I_VI] != 0.0 and P[kk, ICOL0 + I_TAUI] > 0.0
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
 def _vi_current(P, kk, x, pf, ix, iy):
     """The current the virtual impedance acts on: i_f (states at pf) if the filter exists (virtual
     impedance on and tau_vi > 0), else i."""
-    if P[kk, ICOL0 + I_VI] != 0.0 and P[kk, ICOL0 + I_TAUI] > 0.0:
+    if _filtered(P, kk):
         return x[pf], x[pf + 1]
     return ix, iy
 
@@ -310,7 +319,7 @@ def _vi_drop(P, kk, x, pf, ix, iy):
 @nb.njit(cache=True, nogil=True, inline="always")
 def _vi_filter_rows(P, kk, x, dx, pf, ix, iy):
     """tau_vi di_f/dt = i - i_f (rows present only with the virtual impedance and tau_vi > 0)."""
-    if P[kk, ICOL0 + I_VI] != 0.0 and P[kk, ICOL0 + I_TAUI] > 0.0:
+    if _filtered(P, kk):
         tf = P[kk, ICOL0 + I_TAUI]
         dx[pf] = (ix - x[pf]) / tf
         dx[pf + 1] = (iy - x[pf + 1]) / tf
@@ -459,7 +468,7 @@ def jac(mode, x, dxo, idx, off, P, v, i, To, Toi, Jxx, Jxi):
         lf_ = sh + no
         ivx, ivy = _vi_current(P, kk, x, off[kk] + lf_, i[kk].real, i[kk].imag)
         z00, z01, z10, z11 = _zv_jac(r0, P, kk, ivx, ivy)
-        filt = P[kk, r0 + I_VI] != 0.0 and P[kk, r0 + I_TAUI] > 0.0
+        filt = _filtered(P, kk)
         # split into Zd (state columns) and Zi (current columns)
         d00, d01, d10, d11 = (z00, z01, z10, z11) if filt else (0.0, 0.0, 0.0, 0.0)
         i00, i01, i10, i11 = (0.0, 0.0, 0.0, 0.0) if filt else (z00, z01, z10, z11)

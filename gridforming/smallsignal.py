@@ -184,17 +184,22 @@ def linearize(system, x: np.ndarray | None = None, t: float = 0.0, form: str = "
         A = np.array(system.jac_ode(t, x), dtype=float)
     else:
         A = eliminate_algebraic(system.jac_dae(t, x), system.nx)
-    f = system.rhs(t, x)
-    residual = float(np.max(np.abs(f))) if len(f) else 0.0
-    scale = max(1.0, float(np.max(np.abs(A))) if A.size else 1.0) * max(1.0, float(np.max(np.abs(x))))
-    if residual > 1e-8 * scale:
-        warnings.warn(f"linearizing at a point that is not an equilibrium: max |f(t, x)| = "
-                      f"{residual:.3g}", RuntimeWarning, stacklevel=2)
+    residual = _equilibrium_residual(system.rhs(t, x), A, x, "f(t, x)", stacklevel=3)
     convs = list(system.case.converters.names)
     return Linearization(A=A, state_names=list(system.state_names),
                          state_units=list(system.state_units), x=x, t=t, form=form,
                          residual=residual, phase_dirs=_phase_dirs(system.state_names, convs, x),
                          converters=convs, controllers=list(system.controller_names))
+
+
+def _equilibrium_residual(f, A, x, what: str, stacklevel: int) -> float:
+    """max |f|, with a warning when it is not small against |A| |x| (not an equilibrium)."""
+    residual = float(np.max(np.abs(f))) if len(f) else 0.0
+    scale = max(1.0, float(np.max(np.abs(A))) if A.size else 1.0) * max(1.0, float(np.max(np.abs(x))))
+    if residual > 1e-8 * scale:
+        warnings.warn(f"linearizing at a point that is not an equilibrium: max |{what}| = "
+                      f"{residual:.3g}", RuntimeWarning, stacklevel=stacklevel)
+    return residual
 
 
 def _linearize_dynamic(system, z, t: float, fault_buses=()) -> Linearization:
@@ -219,12 +224,7 @@ def _linearize_dynamic(system, z, t: float, fault_buses=()) -> Linearization:
     perm = np.concatenate([d, a])
     J = dyn.jacobian(t, z).tocsr()[perm][:, perm]
     A = eliminate_algebraic(J, len(d))
-    f = dyn.residual(t, z)
-    residual = float(np.max(np.abs(f))) if len(f) else 0.0
-    scale = max(1.0, float(np.max(np.abs(A))) if A.size else 1.0) * max(1.0, float(np.max(np.abs(z))))
-    if residual > 1e-8 * scale:
-        warnings.warn(f"linearizing at a point that is not an equilibrium: max |F(t, z)| = "
-                      f"{residual:.3g}", RuntimeWarning, stacklevel=3)
+    residual = _equilibrium_residual(dyn.residual(t, z), A, z, "F(t, z)", stacklevel=4)
     names = [dyn.names[i] for i in d]
     units = (list(system.state_units) + ["pu"] * (dyn.n - system.nx))
     convs = list(system.case.converters.names)

@@ -345,8 +345,7 @@ class System:
         c0 = inner.ICOL0
 
         def layout(Q):
-            filt = (Q[:, c0 + inner.I_VI] != 0) & (Q[:, c0 + inner.I_TAUI] > 0)
-            return np.column_stack([Q[:, c0 + inner.I_MODE], Q[:, c0 + inner.I_NO], filt])
+            return np.column_stack([Q[:, c0 + inner.I_MODE], Q[:, c0 + inner.I_NO], inner.has_vi_filter(Q)])
 
         bad = np.flatnonzero(np.any(layout(P) != layout(old), axis=1))
         if len(bad):

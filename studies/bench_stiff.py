@@ -230,6 +230,17 @@ class Probe:
         self.segments = []
 
 
+def _timed(method, probe, counter: str):
+    """``method`` with its wall time added to ``probe.<counter>``."""
+    def wrapped(self, *a, **k):
+        t0 = time.perf_counter()
+        try:
+            return method(self, *a, **k)
+        finally:
+            setattr(probe, counter, getattr(probe, counter) + time.perf_counter() - t0)
+    return wrapped
+
+
 @contextlib.contextmanager
 def instrumented(probe: Probe):
     """Time the solver's integrate/structure, System and DynamicForm inside ``gf.simulate``."""
@@ -283,26 +294,9 @@ def instrumented(probe: Probe):
             probe.form_build += time.perf_counter() - t0
             probe.n_forms += 1
 
-        def initial_state(self, *a, **k):
-            t0 = time.perf_counter()
-            try:
-                return super().initial_state(*a, **k)
-            finally:
-                probe.net_init += time.perf_counter() - t0
-
-        def consistent(self, *a, **k):
-            t0 = time.perf_counter()
-            try:
-                return super().consistent(*a, **k)
-            finally:
-                probe.net_init += time.perf_counter() - t0
-
-        def signals(self, *a, **k):
-            t0 = time.perf_counter()
-            try:
-                return super().signals(*a, **k)
-            finally:
-                probe.signals += time.perf_counter() - t0
+        initial_state = _timed(orig_form.initial_state, probe, "net_init")
+        consistent = _timed(orig_form.consistent, probe, "net_init")
+        signals = _timed(orig_form.signals, probe, "signals")
 
     gf_simulate.make_solver, gf_simulate.System, gf_dynamic.DynamicForm = make, TimedSystem, TimedForm
     try:
