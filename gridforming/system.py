@@ -41,6 +41,7 @@ SysArrays = namedtuple(
     "SysArrays", ["nc", "off", "codes", "modes", "grp_ptr", "grp_idx", "P", "scale", "active", "adj",
                   "n_off", "n_comp", "ns", "ooff", "vo", "To", "Toi", "dxo", "Jxx", "Jxi"]
 )
+NET_CACHE_SIZE = 16  # full network builds kept per system (System._built)
 Buf = namedtuple("Buf", ["v", "isys", "iconv", "w", "g", "h", "VB", "vs", "work", "tmp"])
 
 
@@ -289,17 +290,34 @@ class System:
         self.net_state = state
         old = getattr(self, "net", None)
         fast = old.with_shunts(state) if old is not None else None
-        self.net = fast or AlgebraicNetwork(self.case, state, symbolic=old.symbolic if old else None)
+        self.net = fast or self._built(state, old)
         active = np.asarray(state.conv_on, float).copy()
         self.sa = self.sa._replace(active=active, n_off=np.int64(np.sum(active == 0.0)))
         a = self.net.arrays
         self.buf = _buffers(int(self.sa.nc), int(a.nB), len(a.v0))
         self._T = None
 
+    def _built(self, state: NetworkState, old) -> AlgebraicNetwork:
+        """A full build of the network for ``state``, kept in a small per-system cache: a fleet or
+        sweep repeats the same topology events (a converter or branch trip) in many runs, and a
+        network is a pure function of (case, state), so a repeated state reuses its factors."""
+        cache = self.__dict__.setdefault("_net_cache", {})
+        key = state.key()
+        net = cache.pop(key, None)
+        if net is None:
+            net = AlgebraicNetwork(self.case, state, symbolic=old.symbolic if old else None)
+            while len(cache) >= NET_CACHE_SIZE:
+                cache.pop(next(iter(cache)))  # the least recently used
+        cache[key] = net
+        return net
+
     def update_sources(self, state: NetworkState) -> None:
         """Change grid-source magnitude/phase/frequency without refactorizing."""
         self.net_state = state
-        self.net.arrays = self.net.arrays._replace(
+        net = object.__new__(AlgebraicNetwork)  # a new object: networks are shared (the prepared
+        net.__dict__.update(self.net.__dict__)  # model's, the build cache), never changed in place
+        self.net = net
+        net.arrays = net.arrays._replace(
             mag=np.asarray(state.src_mag, float).copy(), phase=np.asarray(state.src_phase, float).copy(),
             dw=np.asarray(state.src_dw, float).copy(), t_ref=np.asarray(state.src_t_ref, float).copy())
 

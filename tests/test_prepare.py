@@ -70,6 +70,28 @@ def test_runs_of_one_model_are_independent(island):
     assert np.max(np.abs(a.x[-1] - a.x[0])) > 1e-3
 
 
+def test_source_and_topology_events_do_not_leak_into_later_runs(island):
+    """A permanent grid phase jump (a source change without refactorization) and a converter trip
+    (a full rebuild, kept in the system's build cache) leave the prepared model as it was: every
+    run equals a fresh simulation of the same scenario, in any order."""
+    smib = gf.load_case("paper-smib")
+    model = gf.prepare(smib, "dvoc")
+    jump = [gf.GridPhaseJump(0.2, 20.0)]
+    quiet0 = model.run(0.6, [], run_id="q", progress=False)
+    j1 = model.run(0.6, jump, run_id="j", progress=False)
+    quiet1 = model.run(0.6, [], run_id="q", progress=False)
+    assert same(quiet0, quiet1)  # the source phase of the jump did not stay on the network
+    assert same(j1, gf.simulate(smib, "dvoc", t_end=0.6, events=jump, run_id="j", progress=False))
+    names = island.converters.names
+    trip = {k: [gf.ConverterTrip(0.1, names[k])] for k in (2, 4)}
+    fresh = {k: gf.simulate(island, "droop", t_end=0.3, events=e, run_id="t", progress=False)
+             for k, e in trip.items()}
+    m = gf.prepare(island, "droop")
+    for k in (2, 4, 2, 4):  # the second visit of each trip reuses the cached network
+        assert same(m.run(0.3, trip[k], run_id="t", progress=False), fresh[k])
+    assert len(m.system._net_cache) == 3  # the prepared network and the two tripped ones
+
+
 def test_parameter_overrides_equal_a_fresh_simulation(island):
     cname = island.converters.names[1]
     prm = {"eta": 2.0}

@@ -61,6 +61,11 @@ class NetworkState:
     def copy(self) -> NetworkState:
         return NetworkState(*(np.array(getattr(self, f)) for f in self.__dataclass_fields__))
 
+    def key(self) -> tuple:
+        """A hashable fingerprint of every field (equal keys: equal states, bit for bit)."""
+        return tuple((np.asarray(getattr(self, f)).dtype.str, np.asarray(getattr(self, f)).tobytes())
+                     for f in self.__dataclass_fields__)
+
 
 class AlgebraicNetwork:
     """Factorized algebraic network of one topology.
