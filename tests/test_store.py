@@ -17,15 +17,16 @@ from gridforming import __version__, store
 from gridforming.case import CaseBuilder, Dispatch
 from gridforming.errors import StoreError
 from gridforming.results import SIGNALS, Run
+from gridforming.store import recovery, writing
 
 COMMIT = "0123456789abcdef0123456789abcdef01234567"
-_REAL_GIT_COMMIT = store._git_commit
+_REAL_GIT_COMMIT = writing._git_commit
 
 
 @pytest.fixture(autouse=True)
 def _no_git(monkeypatch):
     """Tests never call git; the fallback is tested separately."""
-    monkeypatch.setattr(store, "_git_commit", lambda: COMMIT)
+    monkeypatch.setattr(writing, "_git_commit", lambda: COMMIT)
 
 
 def make_case(name: str = "two-bus Zürich"):
@@ -262,7 +263,7 @@ def test_exception_before_move_copy_replace(two_runs):
     path, r1, r2 = two_runs
     before = file_bytes(path)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(store, "_commit", _boom)
+        mp.setattr(writing, "_commit", _boom)
         with pytest.raises(RuntimeError, match="simulated crash"):
             store.write_run(path, make_run("run-c", 3))
     assert file_bytes(path) == before  # the original file was never touched
@@ -275,13 +276,13 @@ def test_exception_in_place(two_runs, monkeypatch, where):
     path, r1, r2 = two_runs
     monkeypatch.setattr(store, "COPY_REPLACE_MAX_BYTES", 0)  # force in-place appends
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(store, where, _boom)
+        mp.setattr(writing, where, _boom)
         with pytest.raises(RuntimeError, match="simulated crash"):
             store.write_run(path, make_run("run-c", 3))
     assert not store.list_runs(path)[2:]  # the partial group was removed
     _check_survivors(path, r1, r2, "run-c")
     with pytest.MonkeyPatch.context() as mp:  # failed overwrite keeps the old run
-        mp.setattr(store, where, _boom)
+        mp.setattr(writing, where, _boom)
         with pytest.raises(RuntimeError):
             store.write_run(path, make_run("run-a", 7), overwrite=True)
     _check_survivors(path, r1, r2, "run-c")
@@ -295,8 +296,8 @@ def test_left_over_incomplete_group(two_runs, monkeypatch):
     path, r1, r2 = two_runs
     monkeypatch.setattr(store, "COPY_REPLACE_MAX_BYTES", 0)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(store, "_commit", _boom)
-        mp.setattr(store, "_discard", lambda runs, name: None)
+        mp.setattr(writing, "_commit", _boom)
+        mp.setattr(writing, "_discard", lambda runs, name: None)
         with pytest.raises(RuntimeError):
             store.write_run(path, make_run("run-c", 3))
     rows = store.list_runs(path)
@@ -320,12 +321,13 @@ def test_left_over_incomplete_group(two_runs, monkeypatch):
 _KILLER = textwrap.dedent("""
     import os, pickle, sys
     from gridforming import store
+    from gridforming.store import writing
     path, run_file, limit, where = sys.argv[1:]
-    store._git_commit = lambda: "killed"
+    writing._git_commit = lambda: "killed"
     store.COPY_REPLACE_MAX_BYTES = int(limit)
     def die(*args, **kwargs):
         os._exit(17)
-    setattr(store, where, die)
+    setattr(writing, where, die)
     with open(run_file, "rb") as fh:
         store.write_run(path, pickle.load(fh))
     sys.exit(0)
@@ -383,9 +385,9 @@ def test_git_commit_fallback(monkeypatch):
         raise subprocess.CalledProcessError(128, args[0])
 
     for fake in (missing, fails):
-        monkeypatch.setattr(store.subprocess, "run", fake)
+        monkeypatch.setattr(writing.subprocess, "run", fake)
         assert git_commit() == "unknown"
-    monkeypatch.setattr(store.subprocess, "run",
+    monkeypatch.setattr(writing.subprocess, "run",
                         lambda *a, **k: subprocess.CompletedProcess(a[0], 0, "abc123\n", ""))
     assert git_commit() == "abc123"
 
@@ -486,7 +488,7 @@ def test_check_writable_probe_failure_is_reported(tmp_path, monkeypatch):
             raise PermissionError(13, "Permission denied", str(path))
         return real_open(path, flags, *args)
 
-    monkeypatch.setattr(store.os, "open", refuse)
+    monkeypatch.setattr(recovery.os, "open", refuse)
     with pytest.raises(StoreError, match=r"does not accept new files \(Permission denied\)"):
         store.check_writable(tmp_path / "runs.h5", "x")
 
@@ -587,7 +589,7 @@ def test_ctrl_c_during_the_commit_is_raised_after_it(two_runs, monkeypatch, defa
     path, r1, r2 = two_runs
     if mode == "in-place":
         monkeypatch.setattr(store, "COPY_REPLACE_MAX_BYTES", 0)
-    monkeypatch.setattr(store, where, _sigint_then(getattr(store, where)))
+    monkeypatch.setattr(writing, where, _sigint_then(getattr(writing, where)))
     run = make_run("run-c", 3)
     with pytest.raises(KeyboardInterrupt, match=f'run "run-c" was saved completely to {path}'):
         store.write_run(path, run)
@@ -614,7 +616,7 @@ def test_ctrl_c_while_writing_the_data_stops_at_once(two_runs, monkeypatch, defa
         for _ in range(1000):  # KeyboardInterrupt arrives at the next bytecode
             reached.append(1)
 
-    monkeypatch.setattr(store, "_write_run_group", write_group)
+    monkeypatch.setattr(writing, "_write_run_group", write_group)
     with pytest.raises(KeyboardInterrupt, match=f'run "run-c" was not saved to {path}'):
         make_run("run-c", 3).save(path)
     assert len(reached) < 1000
