@@ -416,3 +416,37 @@ def test_verdict_voltage_out_of_band_and_judged_after_the_event():
     P = two(0.3 + ring)
     assert m.verdict(T_V, f, np.ones_like(f), P=P, t_event=4.0)[0] == "settled"
     assert m.verdict(T_V, f, np.ones_like(f), P=P, t_event=0.0)[0] == "oscillating"
+
+
+def _zigzag_every_sample(t, y, h):
+    """The zigzag of verdict._turning_points run over every sample (the reference its reduction to
+    the samples where the direction changes must reproduce exactly)."""
+    out, d, hi, lo, khi, klo = [], 0, y[0], y[0], 0, 0
+    for k in range(1, len(y)):
+        hi, khi = (y[k], k) if y[k] > hi else (hi, khi)
+        lo, klo = (y[k], k) if y[k] < lo else (lo, klo)
+        if d >= 0 and y[k] < hi - h:
+            out += [t[khi]] if d > 0 else []
+            d, lo, klo = -1, y[k], k
+        elif d <= 0 and y[k] > lo + h:
+            out += [t[klo]] if d < 0 else []
+            d, hi, khi = 1, y[k], k
+    return np.array(out)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_turning_points_equal_the_zigzag_over_every_sample(seed):
+    from gridforming.metrics.verdict import _turning_points
+
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 3.0, 600)
+    y = (np.sin(2 * np.pi * rng.uniform(0.5, 5) * t) * np.exp(-rng.uniform(0, 1) * t)
+         + rng.normal(0, 0.05, len(t)))
+    y[rng.integers(0, 600, 40)] = y[0]  # plateaus and repeated values
+    y[100:110] = y[99]
+    if seed % 2:
+        y = np.round(y, 1)  # many exact ties
+    for h in (0.0, 0.01, 0.1, 0.5):
+        ref = _zigzag_every_sample(t, y, h)
+        assert np.array_equal(_turning_points(t, y, h), ref)
+    assert len(_zigzag_every_sample(t, y, 0.1)) >= 2  # the signals do reverse

@@ -74,8 +74,10 @@ def frequency_spread(f, active=None) -> np.ndarray:
     """max_i f_i - min_i f_i (Hz) over the active converters, (nt,) (NaN where none is active)."""
     f = _cols("f", f)
     act = _active(active, *f.shape)
-    hi, lo = np.where(act, f, -np.inf).max(axis=1), np.where(act, f, np.inf).min(axis=1)
-    return np.where(act.any(axis=1), hi - lo, np.nan)
+    # members as contiguous rows: numpy reduces across rows much faster than along short rows
+    fT, aT = np.ascontiguousarray(f.T), np.ascontiguousarray(act.T)
+    hi, lo = np.where(aT, fT, -np.inf).max(axis=0), np.where(aT, fT, np.inf).min(axis=0)
+    return np.where(aT.any(axis=0), hi - lo, np.nan)
 
 
 def sync_time(t, spread, t_event: float, threshold: float = SYNC_THRESHOLD) -> float:
@@ -104,7 +106,10 @@ def relative_angles(angle, active=None) -> np.ndarray:
     a = _cols("angle", angle)
     ref = int(np.argmax(_active(active, *a.shape).sum(axis=0)))
     d = np.pi - np.mod(np.pi - (a - a[:, [ref]]), 2 * np.pi)  # wrapped to (-pi, pi]
-    return np.unwrap(np.where(np.isfinite(d), d, 0.0), axis=0)
+    d = np.where(np.isfinite(d), d, 0.0)
+    if np.all(np.abs(np.diff(d, axis=0)) < np.pi):  # no step to unwrap: np.unwrap would add 0
+        return d
+    return np.unwrap(d, axis=0)
 
 
 def angle_spread(angle, active=None) -> np.ndarray:
@@ -156,6 +161,8 @@ def time_above(t, y, level: float) -> np.ndarray:
     """Time (s) during which the linear interpolant of each column of ``y`` exceeds ``level``, (nc,)."""
     t = _time(t)
     y = _cols("y", y, len(t))
+    if not np.any(y > level):
+        return np.zeros(y.shape[1])
     a, b = y[:-1], y[1:]
     ia, ib = a > level, b > level
     with np.errstate(invalid="ignore", divide="ignore"):

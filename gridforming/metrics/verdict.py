@@ -33,6 +33,10 @@ def _turning_points(t: np.ndarray, y: np.ndarray, h: float) -> np.ndarray:
     """Times of the extremes of ``y`` from which it reversed by more than ``h`` (zigzag)."""
     if len(y) > 4000:
         t, y = t[:: len(y) // 2000], y[:: len(y) // 2000]
+    if len(y) > 2:  # only the samples where the direction changes can move the zigzag: a sample
+        s = np.sign(np.diff(y))  # inside a strictly monotone run neither sets a new extreme
+        keep = np.concatenate([[True], s[1:] != s[:-1], [True]])  # first nor reverses
+        t, y = t[keep], y[keep]
     out, d, hi, lo, khi, klo = [], 0, y[0], y[0], 0, 0
     for k in range(1, len(y)):
         hi, khi = (y[k], k) if y[k] > hi else (hi, khi)
@@ -72,7 +76,7 @@ def _collapse(v, act, last, W, names):
     on = act[last].any(axis=0)
     if not on.any():
         return "voltage collapse", f"no converter in service over the last {W:.3g} s"
-    vmax = _nanext(np.where(act, v, np.nan)[last], np.nanmax)
+    vmax = _nanext(np.where(act[last], v[last], np.nan), np.nanmax)
     low = np.flatnonzero(on & (vmax < COLLAPSE_V))
     k = low[np.argmin(vmax[low])] if len(low) else None
     return None if k is None else ("voltage collapse", f"|v| of converter {names[k]} stayed below "
@@ -84,7 +88,7 @@ def _out_of_band(v, act, last, W, names):
     the band than at the first sample (the operating point the run started from) by more than
     BAND_START_TOL: a converter dispatched outside the band (e.g. a generator's internal voltage
     behind its coupling reactance on a transmission case) is judged against its own start."""
-    vv = np.where(act, v, np.nan)[last]
+    vv = np.where(act[last], v[last], np.nan)
     vmax, vmin = _nanext(vv, np.nanmax), _nanext(vv, np.nanmin)
     lo, hi = VOLTAGE_BAND
     dist = np.maximum(lo - vmax, vmin - hi)
@@ -166,9 +170,9 @@ def verdict(t, f, v, *, angle=None, P=None, s_rating=None, active=None, f_ref=No
     angle, P = (None if a is None else _cols(n, a, nt, nc) for n, a in (("angle", angle), ("P", P)))
     names = list(names) if names is not None else [f"#{k}" for k in range(nc)]
     for name, a in (("f", f), ("v", v), ("angle", angle), ("P", P)):
-        bad = np.argwhere(~np.isfinite(a) & act) if a is not None else []
-        if len(bad):
-            k, c = bad[0]
+        bad = (~np.isfinite(a) & act) if a is not None else None
+        if bad is not None and bad.any():
+            k, c = np.argwhere(bad)[0]
             return "diverged", f"non-finite {name} of converter {names[c]} at t = {t[k]:.6g} s"
     t0 = float(t_event) if t[0] <= t_event < t[-1] else t[0]
     last = t >= t[-1] - min(FINAL_WINDOW_S, FINAL_WINDOW_FRAC * (t[-1] - t0))
@@ -192,7 +196,7 @@ def verdict(t, f, v, *, angle=None, P=None, s_rating=None, active=None, f_ref=No
     band = _out_of_band(v, act, last, W, names)
     if band:
         return band
-    sp1, vmin = float(np.nanmax(spread[last])), float(np.nanmin(np.where(act, v, np.nan)[last]))
+    sp1, vmin = float(np.nanmax(spread[last])), float(np.nanmin(np.where(act[last], v[last], np.nan)))
     return "settled", (f"{'synchronized' if sp1 <= thr else 'decaying'}: frequency spread {sp1:.3g} Hz "
                        f"(threshold {thr:g} Hz), f_COI peak-to-peak {np.ptp(fc[last]):.3g} Hz and min |v| "
                        f"{vmin:.3g} pu over the last {W:.3g} s; f_COI end {fc[-1]:.6g} Hz")
