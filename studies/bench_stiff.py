@@ -129,14 +129,8 @@ from gridforming.events import EventContext  # noqa: E402
 from gridforming.network.sparse_lu import _numeric  # noqa: E402
 from gridforming.results import SIGNALS  # noqa: E402
 from gridforming.solvers import make_solver  # noqa: E402
-from gridforming.solvers.rosenbrock import (  # noqa: E402
-    GAMMA,
-    PIVOT_TOL,
-    TABLEAU,
-    Structure,
-    _build_w,
-    _lu_solve,
-)
+from gridforming.solvers._lu import PIVOT_TOL, Structure, _build_w, _lu_solve  # noqa: E402
+from gridforming.solvers.rosenbrock_tableaux import GAMMA, TABLEAU  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # studies/, also when this file is loaded by path
 import _bench_common as bc  # noqa: E402
