@@ -7,14 +7,16 @@ A study is a module of this package that declares ``STUDY = "name"`` (the name o
 ``gridforming study NAME``, a plain string literal at the top level) and ``main(argv) -> int``
 (its command line, taking at least ``--out DIR`` and ``--quick``).  :func:`available` finds them
 without importing them (a study may be slow to import); modules whose name starts with "_" are
-helpers.  A study imports its helpers relatively when imported as a package module and by name
-when run as a script::
+helpers.  A study is thin: its scenarios, measurements, verdicts and report helpers live in the
+library (``gridforming.compare``, ``gridforming.paper``), where they are tested and reused.  A
+helper module here is imported relatively when the study is imported as a package module and by
+name when it runs as a script::
 
     if __package__:
-        from ._smib_common import jsonable
+        from ._helper import x
     else:  # python studies/x.py, or loaded by path
         sys.path.insert(0, str(Path(__file__).resolve().parent))
-        from _smib_common import jsonable
+        from _helper import x
 """
 
 from __future__ import annotations

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gridforming.paper.smib_report import claims
 from gridforming.store import list_runs
 
 STUDY = Path(__file__).resolve().parents[1] / "studies" / "paper_smib.py"
@@ -121,8 +122,7 @@ def test_claims_are_recomputed_from_the_summary(study):
     """The claims are a function of the numbers in summary.json, and the quick run's verdicts are
     the ones the study has always reported."""
     _, s, _ = study
-    mod = _load_study()
-    assert mod._claims(s) == s["claims"]
+    assert claims(s) == s["claims"]
     assert _verdict(s["claims"], INVARIANCE) == "not reproduced (for α > α_0, incl. 0.04)"
     assert _verdict(s["claims"], EQ30) == "partly"
     assert _verdict(s["claims"], FIG5) == "reproduced"
@@ -135,12 +135,11 @@ def test_verdicts_follow_the_evidence_they_cite(study):
     import copy
 
     _, s0, _ = study
-    mod = _load_study()
 
     def verdict(start, edit):
         s = copy.deepcopy(s0)
         edit(s)
-        return _verdict(mod._claims(s), start)
+        return _verdict(claims(s), start)
 
     # peak frequency: within 0.15 +- 0.03 Hz
     assert verdict(PEAK, lambda s: s["step"].update(peak_df_Hz=0.16)) == "reproduced"
@@ -178,6 +177,6 @@ def test_verdicts_follow_the_evidence_they_cite(study):
     assert verdict(INVARIANCE, no_curve) == "reproduced"
     assert verdict(INVARIANCE, lambda s: s["origin_inflow"][key].update(probe_min_abs_v_kV=1.0)).startswith(
         "unclear")
-    text = [c for c in mod._claims(s0) if c["claim"].startswith(INVARIANCE)][0]["evidence"]
+    text = [c for c in claims(s0) if c["claim"].startswith(INVARIANCE)][0]["evidence"]
     oi = s0["origin_inflow"][key]
     assert f"{oi['c_norm_kV']:.4f} kV > ρ_h* = {oi['rho_ref_kV']:.4f} kV" in text

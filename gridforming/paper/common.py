@@ -1,8 +1,8 @@
-"""Helpers shared by the paper-smib studies ``paper_smib.py`` and ``ph15_smib.py``.
+"""Helpers shared by the paper-smib studies (``studies/paper_smib.py``, ``studies/ph15_smib.py``).
 
 Running ``gf.simulate`` with one retry on numba cache errors, the largest increase of H between
-events, and the summary/report helpers: JSON conversion, Markdown table cells and the
-``Figures`` / ``Timing`` sections of REPORT.md.
+events, and the summary/report helpers: JSON conversion, optional numbers, Markdown table cells
+and the ``Figures`` / ``Timing`` sections of REPORT.md.
 """
 
 from __future__ import annotations
@@ -58,6 +58,11 @@ def jsonable(obj):
     if isinstance(obj, np.floating | float):
         return float(obj) if np.isfinite(obj) else None
     return obj
+
+
+def opt_fmt(x, fmt="{:.4f}") -> str:
+    """``fmt.format(x)``, or "—" when ``x`` is None (not measured)."""
+    return "—" if x is None else fmt.format(x)
 
 
 def cell(x: str) -> str:
