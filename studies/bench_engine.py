@@ -14,7 +14,7 @@ every 0.01 s, by
     measured by wrapping the solver's ``integrate`` and ``System.set_network``
     / ``System.signals`` from this script (the library is not changed);
 (b) a plain numpy + scipy implementation of the same equations written in
-    this file (class :class:`NumpyBaseline`): the network from the case
+    ``_bench_engine_baseline.py`` (class ``NumpyBaseline``): the network from the case
     tables (``build_augmented`` + ``load_admittance`` for the matrices; the
     elimination of the non-converter nodes by ``scipy.sparse.linalg.splu`` of
     Y_BB here), vectorized right-hand sides of PH-LVOC (local gradient mode,
@@ -76,26 +76,20 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
-import scipy.sparse.linalg as spla  # noqa: E402
-from scipy.integrate import solve_ivp  # noqa: E402
 
 import gridforming as gf  # noqa: E402
-from gridforming.network.ybus import build_augmented, load_admittance  # noqa: E402
 from gridforming.system import _ports, system_rhs  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # studies/, also when this file is loaded by path
 import _bench_common as bc  # noqa: E402
-from _bench_common import fmt, pf  # noqa: E402
+from _bench_engine_baseline import NumpyBaseline  # noqa: E402
+from _bench_engine_report import markdown, report, targets  # noqa: E402
 
 # the module (the package attribute ``gridforming.simulate`` is the function)
 gf_simulate = importlib.import_module("gridforming.routine.model")
 
 REPO = Path(__file__).resolve().parents[1]
 OUT_DIR = REPO / "data" / "results" / "bench_engine"
-
-TARGET_SPEEDUP_N10 = 25.0  # platform at least 25x faster than (b) at N = 10
-TARGET_S_PER_S_N10000 = 0.5  # s wall per simulated second at N = 10000
-TARGET_RHS_NS = 50.0  # ns per converter for one RHS at N = 10000
 
 COMPILE_CMD = ("import gridforming as gf, time; t=time.time(); c=gf.load_case('mesh', n=10, seed=0); "
                "gf.simulate(c,'ph-lvoc',t_end=0.01); gf.simulate(c,'dvoc',t_end=0.01); "
@@ -181,149 +175,6 @@ def run_platform(case, ctrl, solver, args):
             "n_factor": probe.n_factor, "signals": probe.signals,
             "other": total - probe.integrate - probe.factor - probe.signals,
             "wall_time_s": run.wall_time_s, "stats": dict(run.stats), "run": run}
-
-
-# ---------------------------------------------------------------------------
-# (b): plain numpy + scipy implementation of the same equations
-# ---------------------------------------------------------------------------
-
-
-class NumpyBaseline:
-    """Algebraic network + controller ODE, vectorized numpy, integrated by scipy RK45.
-
-    Network (docs/model.md 2.1): augmented nodes in ``build_augmented`` order (buses,
-    one internal node per converter, one per source with z != 0).  Converter
-    nodes C and fixed source nodes S stay, every other node B is eliminated:
-    Y_BB V_B = -Y_BC v - Y_BS v_S, i_k = y_c,k (v_k - V_pcc(k)) (system pu),
-    times S_base / S_rated,k for converter pu.  Loads are constant impedances
-    at the dispatch voltage; the load step scales them (and re-factorizes).
-
-    Controllers, with v the converter voltage (complex), i its current (conv pu):
-
-    * PH-LVOC local: u = v - z_m i; P + jQ = v conj((v - u)/z_m) = conj(y_m)(|v|^2 - v conj(u));
-      grad P = g (2v - u) - b j u, grad Q = -b (2v - u) - g j u (u fixed, y_m = g + jb, eq. 16
-      for a lossy z_m); grad H = (|v| - rho_ref) v/|v| + alpha (P~ grad P + Q~ grad Q);
-      dv/dt = -eta grad H - (k / (rho_ref |v|)) v (v . grad H)  (eq. 24).
-    * dVOC: dv/dt = eta e^{j kappa} ((p* - j q*) v / v*^2 - i) + alpha_d (v*^2 - |v|^2)/v*^2 v.
-    """
-
-    def __init__(self, case, controller: str, P: np.ndarray):
-        self.case = case
-        nb, nc = len(case.buses), case.n_conv
-        src = case.sources
-        self.C = nb + np.arange(nc)
-        s_nodes, nxt = [], nb + nc
-        for s in range(len(src)):
-            if src.z[s] == 0:
-                s_nodes.append(int(src.bus[s]))
-            else:
-                s_nodes.append(nxt)
-                nxt += 1
-        self.S = np.array(s_nodes, dtype=np.int64)
-        keep = np.zeros(nxt, bool)
-        keep[self.C] = True
-        keep[self.S] = True
-        self.B = np.flatnonzero(~keep)
-        posB = -np.ones(nxt, dtype=np.int64)
-        posB[self.B] = np.arange(len(self.B))
-        self.pcc = posB[case.converters.bus]
-        if np.any(self.pcc < 0):
-            raise ValueError("baseline: a converter PCC is a fixed-voltage bus (not supported here)")
-        scale = case.s_base_mva / case.converters.s_mva
-        yc = 1.0 / (case.converters.z * scale)  # z_c on the rating -> system pu
-        self.yc_conv = yc * scale  # i_conv = yc_conv (v - V_pcc)
-        self.vS = np.asarray(src.v, complex)  # magnitude 1, phase 0: the dispatch
-        self.y_load = load_admittance(case, case.dispatch.v_bus)
-        self.x0 = np.empty(2 * nc)
-        self.x0[0::2] = case.dispatch.v_conv.real
-        self.x0[1::2] = case.dispatch.v_conv.imag
-        self.ctrl = self._controller(controller, np.asarray(P, float))
-
-    @staticmethod
-    def _controller(name: str, P: np.ndarray):
-        if name == "ph-lvoc":
-            eta, kr, al, Pr, Qr, rr, zr, zx, mode = (P[:, j].copy() for j in range(9))
-            if np.any(mode != 0.0):
-                raise ValueError("baseline implements the local gradient mode only")
-            zm = zr + 1j * zx
-            ym = 1.0 / zm
-            g, b = ym.real, ym.imag
-            cr = kr / rr
-
-            def f(v, i):
-                u = v - zm * i
-                s = v * np.conj(ym * (v - u))
-                d = 2.0 * v - u
-                ju = 1j * u
-                gP = g * d - b * ju
-                gQ = -b * d - g * ju
-                rho = np.abs(v)
-                gH = (rho - rr) / rho * v + al * ((s.real - Pr) * gP + (s.imag - Qr) * gQ)
-                proj = v.real * gH.real + v.imag * gH.imag
-                return -eta * gH - (cr * proj / rho) * v
-
-            return f
-        if name == "dvoc":
-            eta, ad, pr, qr, vs, kappa, phi = (P[:, j].copy() for j in range(7))
-            if np.any(phi != 0.0):
-                raise ValueError("baseline implements the quadratic Phi only")
-            e = eta * np.exp(1j * kappa)
-            c = e * (pr - 1j * qr) / vs**2
-            vs2 = vs**2
-
-            def f(v, i):
-                r2 = v.real**2 + v.imag**2
-                return c * v - e * i + (ad * (vs2 - r2) / vs2) * v
-
-            return f
-        raise ValueError(f"baseline: no implementation of controller {name!r}")
-
-    def factorize(self, load_scale: float):
-        """(splu of Y_BB, Y_BC, -Y_BS v_S) for the loads scaled by ``load_scale``."""
-        Y = build_augmented(self.case, bus_shunt=self.y_load * load_scale).tocsr()
-        YB = Y[self.B]
-        lu = spla.splu(YB[:, self.B].tocsc())
-        Ybc = YB[:, self.C].tocsr()
-        b0 = -(YB[:, self.S] @ self.vS) if len(self.S) else np.zeros(len(self.B), complex)
-        return lu, Ybc, b0
-
-    def rhs(self, net):
-        lu, Ybc, b0 = net
-        pcc, yci, ctrl = self.pcc, self.yc_conv, self.ctrl
-
-        def f(t, x):
-            v = np.ascontiguousarray(x).view(np.complex128)
-            VB = lu.solve(b0 - Ybc @ v)
-            i = yci * (v - VB[pcc])
-            return ctrl(v, i).view(np.float64)
-
-        return f
-
-    def run(self, grid: np.ndarray, t_end: float, t_event: float, load_scale: float, rtol, atol):
-        t0 = time.perf_counter()
-        tf = 0.0
-        X = np.empty((len(grid), len(self.x0)))
-        X[0] = self.x0
-        x, t, filled, nfev = self.x0.copy(), 0.0, 1, 0
-        for t1, scale in ((t_event, 1.0), (t_end, load_scale)):
-            ta = time.perf_counter()
-            net = self.factorize(scale)
-            tf += time.perf_counter() - ta
-            sel = grid[(grid > t + 1e-12) & (grid <= t1 + 1e-12)]
-            t_eval = np.minimum(sel, t1)
-            if not len(t_eval) or t_eval[-1] < t1:
-                t_eval = np.append(t_eval, t1)
-            sol = solve_ivp(self.rhs(net), (t, t1), x, method="RK45", t_eval=t_eval, rtol=rtol,
-                            atol=atol)
-            if sol.status != 0:
-                raise RuntimeError(f"baseline RK45 failed: {sol.message}")
-            nfev += sol.nfev
-            X[filled:filled + len(sel)] = sol.y.T[:len(sel)]
-            filled += len(sel)
-            x, t = sol.y[:, -1].copy(), t1
-        total = time.perf_counter() - t0
-        return {"total": total, "factor": tf, "integrate": total - tf, "nfev": int(nfev),
-                "x": X[:filled]}
 
 
 # ---------------------------------------------------------------------------
@@ -553,7 +404,7 @@ def main(argv=None) -> int:
     result = {"machine": info, "args": bc.args_dict(args),
               "rows": rows, "rhs": rhs, "compile": comp, "blas_check": blas,
               "other_cores_busy_overall": other, "loadavg_end": list(os.getloadavg())}
-    result["targets"] = _targets(rows, rhs, args.t_end)
+    result["targets"] = targets(rows, rhs, args.t_end)
     text = report(result)
     print()
     print(text)
@@ -571,135 +422,6 @@ def _print_row_progress(row, args):
         msg += f"  (c) {c['total'] / args.t_end:.4g} s/s"
     print(msg)
     sys.stdout.flush()
-
-
-def _targets(rows, rhs, t_end):
-    out = []
-    for r in rows:
-        if r["N"] == 10 and r.get("b"):
-            for part in ("total", "integrate"):
-                ratio = r["b"][part] / r["a"][part]
-                out.append({"target": f"N=10 {r['controller']}: (b)/(a) {part} >= {TARGET_SPEEDUP_N10:g}x",
-                            "value": ratio, "unit": "x", "ok": bool(ratio >= TARGET_SPEEDUP_N10)})
-        if r["N"] == 10000:
-            for part in ("total", "integrate"):
-                val = r["a"][part] / t_end
-                out.append({"target": f"N=10000 {r['controller']}: (a) {part} <= "
-                                      f"{TARGET_S_PER_S_N10000:g} s per simulated s",
-                            "value": val, "unit": "s/s", "ok": bool(val <= TARGET_S_PER_S_N10000)})
-    for ctrl, d in rhs.items():
-        if d["N"] == 10000:
-            ok = bool(d["ns_per_conv"] <= TARGET_RHS_NS)
-            out.append({"target": f"N=10000 {ctrl}: one RHS <= {TARGET_RHS_NS:g} ns per converter",
-                        "value": d["ns_per_conv"], "unit": "ns", "ok": ok})
-    return out
-
-
-def _table(result):
-    t_end = result["args"]["t_end"]
-    head = ["N", "ctrl", "(a) s/s", "(a) integ", "(a) factor", "(a) signals", "(a) rhs",
-            "(b) s/s", "(b) integ", "(b) rhs", "(b)/(a)", "(b)/(a) integ", "(c) s/s", "(c)/(a)",
-            "(c)/(a) integ", "(d) s/s", "(d) integ", "(d) steps", "max|a-b|", "max|a-c|", "max|a-d|",
-            "|f_a-f_b|"]
-    body = []
-    for r in result["rows"]:
-        a, b, c, d = r["a"], r.get("b"), r.get("c"), r.get("d")
-        body.append([
-            str(r["N"]), r["controller"], fmt(a["total"] / t_end), fmt(a["integrate"] / t_end),
-            fmt(a["factor"]), fmt(a["signals"]), str(a["stats"]["rhs"]),
-            fmt(b["total"] / t_end) if b else "skip", fmt(b["integrate"] / t_end) if b else "-",
-            str(b["nfev"]) if b else "-",
-            fmt(b["total"] / a["total"]) if b else "-", fmt(b["integrate"] / a["integrate"]) if b else "-",
-            fmt(c["total"] / t_end) if c else "skip", fmt(c["total"] / a["total"]) if c else "-",
-            fmt(c["integrate"] / a["integrate"]) if c else "-",
-            fmt(d["total"] / t_end) if d else "skip", fmt(d["integrate"] / t_end) if d else "-",
-            str(d["stats"]["steps"]) if d else "-",
-            fmt(r.get("diff_ab")), fmt(r.get("diff_ac")), fmt(r.get("diff_ad")),
-            fmt(r.get("rhs_check_maxabs")),
-        ])
-    return head, body
-
-
-def report(result) -> str:
-    return "\n".join(bc.text_table(*_table(result)) + _notes(result))
-
-
-def _notes(result) -> list[str]:
-    t_end = result["args"]["t_end"]
-    L = ["",
-         f"s/s = wall seconds per simulated second (t_end = {t_end:g} s). (a) platform "
-         "gf.simulate(solver='dopri5'): whole call; 'integ' = the solver's integrate calls only; "
-         "'factor' = the network "
-         "factorizations (System construction + load step, s); 'signals' = signal evaluation (s). "
-         "(b) numpy+scipy RK45 baseline of the same equations (whole = both network builds/"
-         "factorizations + integration). (c) platform solver='bdf' (scipy BDF, dense analytic "
-         "Jacobian). 'rhs' = RHS evaluations. max|a-b|, max|a-c|: largest state difference (pu) on "
-         "the common output grid; |f_a-f_b|: largest difference of the two RHS at a perturbed state."]
-    for r in result["rows"]:
-        if r.get("c_skipped") and r["controller"] == result["rows"][0]["controller"]:
-            L.append(f"(c) skipped at N = {r['N']}: {r['c_skipped']}.")
-        if r.get("b_skipped"):
-            L.append(f"(b) skipped at N = {r['N']} ({r['controller']}): {r['b_skipped']}.")
-    rep = [r for r in result["rows"] if r["a"]["repeats"] > 1]
-    if rep:
-        sp = max(r["a"]["spread"] for r in rep)
-        nrep = sorted({r["a"]["repeats"] for r in rep})
-        L.append(f"repeats: runs < {result['args']['repeat_below']} s are best of >= "
-                 f"{result['args']['repeats']} (more until {result['args']['min_repeat_time']} s spent; "
-                 f"platform runs: {nrep[0]}-{nrep[-1]} repeats); largest spread (max/min - 1) of the "
-                 f"platform repeats {sp * 100:.0f} %.")
-    builds = {r["N"]: r["case_build_s"] for r in result["rows"]}
-    L.append("case build (gf.load_case('mesh', n=N, seed): network + power flow), s: "
-             + ", ".join(f"N={n}: {fmt(t)}" for n, t in builds.items()))
-    L.append("")
-    L.append("one RHS evaluation (gridforming.system.system_rhs, best of 7 batches):")
-    for ctrl, d in result["rhs"].items():
-        L.append(f"  {ctrl:<8} N = {d['N']}: {d['ns_per_conv']:.1f} ns per converter "
-                 f"(network solve part {d['network_part_ns_per_conv']:.1f} ns; LU nnz {d['lu_nnz']}); "
-                 f"numpy baseline RHS {d['numpy_baseline_ns_per_conv']:.0f} ns per converter")
-    comp = result.get("compile")
-    if comp:
-        L.append("")
-        L.append(f"numba compilation (subprocess, mesh(10), ph-lvoc + dvoc, t_end 0.01; includes the "
-                 f"runs): cold {fmt(comp.get('cold'))} s, cached {fmt(comp.get('cached'))} s "
-                 f"(fresh NUMBA_CACHE_DIR, then the same dir again; process walls "
-                 f"{fmt(comp.get('cold_process_wall'))} / {fmt(comp.get('cached_process_wall'))} s incl. "
-                 f"import). Cache entries (.nbc) after cold/cached: "
-                 f"{len(comp.get('cold_cache_entries', []))}/{len(comp.get('cached_cache_entries', []))}"
-                 + (f"; compiled again in the cached run (cache miss): "
-                    f"{', '.join(comp['recompiled_in_cached_run'])}"
-                    if comp.get("recompiled_in_cached_run") else "; nothing compiled again"))
-    blas = result.get("blas_check")
-    if blas:
-        one, dft = blas.get("one_thread", {}), blas.get("default_threads", {})
-        L.append(f"network factorization (gridforming AlgebraicNetwork, N = {blas['n']}, 3 runs, "
-                 f"subprocess): 1 BLAS thread {fmt(one.get('min_s'))}-{fmt(one.get('max_s'))} s, "
-                 f"OpenBLAS default threads {fmt(dft.get('min_s'))}-{fmt(dft.get('max_s'))} s "
-                 "(the default-threads slowdown appears only while another process keeps a core busy)")
-    L.append("")
-    L.append("targets:")
-    for t in result["targets"]:
-        L.append(f"  {pf(t['ok'])}  {t['target']}: measured {fmt(t['value'])} {t['unit']}")
-    other = result.get("other_cores_busy_overall")
-    busy = [r["other_cores_busy"] for r in result["rows"] if r.get("other_cores_busy") is not None]
-    L.append("")
-    if other is not None:
-        msg = (f"machine load: other processes kept on average {other:.2f} cores busy during the "
-               f"benchmark (max {max(busy) if busy else 0:.2f} during one N/controller block; "
-               f"load average at end {[round(x, 2) for x in result['loadavg_end']]}).")
-        if other > 0.25 or (busy and max(busy) > 0.25):
-            msg += (" Another process was using CPU: timings may be noisy (this benchmark is "
-                    "single-threaded; with 2 cores it still had one to itself, but memory bandwidth and "
-                    "BLAS threads are shared).")
-        L.append(msg)
-    return L
-
-
-def markdown(result, text) -> str:
-    m = result["machine"]
-    return bc.markdown_report(
-        "Engine benchmark (studies/bench_engine.py)",
-        f"{bc.machine_line(m)}; BLAS threads {m['blas_threads']}.", *_table(result), _notes(result), text)
 
 
 if __name__ == "__main__":
