@@ -15,11 +15,9 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from ._compile_options import install as _install_compile_options  # noqa: E402
 from ._numba_cache import ensure_consistent as _ensure_cache  # noqa: E402
 
 _ensure_cache()
-_install_compile_options()
 
 from .case import Case, CaseBuilder, Dispatch, NegativeImpedanceWarning  # noqa: E402
 from .cases import list_cases, load_case, mesh  # noqa: E402
