@@ -121,6 +121,40 @@ def test_two_workers_of_a_cluster_reached_by_its_address(reference, tmp_path):
     assert_same(reference, tmp_path / "addr.h5")
 
 
+def test_stored_tables_equal_the_rows_the_workers_returned(reference):
+    """The writer's block writes put every value in its scenario's row: the tables read back equal
+    the rows and draws that run_batch returns, computed here again (not through the store)."""
+    from gridforming.fleet import work
+    from gridforming.fleet.work import METRICS
+
+    fl = gf.open_fleet(reference)
+    res = work.run_batch(SPEC, list(range(SPEC["scenarios"])))
+    m = fl.metrics.set_index(["scenario", "design"])
+    for r in res:
+        for j, design in enumerate(SPEC["designs"]):
+            got = m.loc[(r["i"], design)]
+            for name in METRICS:
+                if name in ("wall_s", "verdict", "status"):
+                    continue
+                assert np.array_equal(float(got[name]), float(r["rows"][j][name]), equal_nan=True), (
+                    r["i"], design, name)
+        sc = fl.scenarios.loc[r["i"]]
+        assert sc["kind"] == r["scenario"]["kind"] and sc["t_event"] == r["scenario"]["t_event"]
+
+
+def test_local_cluster_workers_run_without_forced_malloc_trimming():
+    """Dask's nannies set MALLOC_TRIM_THRESHOLD_=65536 by default (scenarios 1.5x slower); the
+    fleet's own cluster unsets it and pins numba/BLAS threads to 1."""
+    from gridforming.fleet.executor import THREAD_ENV, executor
+
+    with executor(None, 1) as ex:
+        env = ex.client.run(lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_", *THREAD_ENV)})
+    (worker_env,) = env.values()
+    assert worker_env.pop("MALLOC_TRIM_THRESHOLD_") is None
+    assert worker_env == THREAD_ENV
+    assert "MALLOC_TRIM_THRESHOLD_" not in os.environ  # the client's environment untouched
+
+
 def test_sigkill_then_resume_runs_every_scenario_exactly_once(reference, tmp_path):
     out = tmp_path / "killed.h5"
     script = textwrap.dedent(f"""

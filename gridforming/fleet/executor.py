@@ -7,6 +7,14 @@ cluster and nothing else changes (its workers need gridforming installed).  ``wo
 the batches in this process without Dask (for debugging and small fleets).  The client is the
 only writer of the fleet file (:mod:`.store`); results arrive in any order and every scenario is
 the same whichever worker ran it.
+
+The local cluster's workers keep glibc's own malloc tuning: Dask's nannies set
+``MALLOC_TRIM_THRESHOLD_=65536`` in every worker by default, which also switches off glibc's
+dynamic mmap threshold, so each of a scenario's many mid-size numpy arrays is mapped and unmapped
+afresh; measured on the 2-core machine, an ideal cigre-mv-der scenario took 11.9 ms instead of
+7.9 ms with it (``studies/bench_fleet.py``).  Workers of a cluster given by ``scheduler`` are
+started by whoever runs that cluster: start them with ``MALLOC_TRIM_THRESHOLD_`` unset (Dask
+config ``distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_: null``) for the same speed.
 """
 
 from __future__ import annotations
@@ -26,6 +34,8 @@ from .store import FleetStore
 
 THREAD_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
               "MKL_NUM_THREADS": "1"}
+# Dask config for the local cluster: no malloc trimming forced on the workers (module docstring)
+LOCAL_CLUSTER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 
 
 class _Inline:
@@ -36,6 +46,7 @@ class _Inline:
 
 class _Dask:
     def __init__(self, scheduler: str | None, workers: int | None):
+        import dask
         from dask.distributed import Client, LocalCluster
 
         self.cluster = None
@@ -44,8 +55,9 @@ class _Dask:
             old = {k: os.environ.get(k) for k in THREAD_ENV}
             os.environ.update(THREAD_ENV)  # the worker processes inherit it
             try:
-                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                            dashboard_address=None, env=dict(THREAD_ENV))
+                with dask.config.set(LOCAL_CLUSTER_CONFIG):
+                    self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                dashboard_address=None, env=dict(THREAD_ENV))
             finally:
                 for k, v in old.items():
                     if v is None:

@@ -68,6 +68,10 @@ class FleetStore:
         self.free = [k for k in range(idx.shape[0]) if idx[k, 0] < 0]
         self.failure_slots = int(f.attrs["failure_slots"])
         self.failures_kept = int(np.sum(idx[:, 0] >= self.spec.traces["first"]))
+        # the datasets a batch writes, looked up once (h5py's path lookup costs ~0.3 ms a call)
+        self._sc = {k: f["scenarios"][k] for k in f["scenarios"]}
+        self._mt = {k: f["metrics"][k] for k in f["metrics"]}
+        self._done = f["done"]
 
     @classmethod
     def create(cls, path, spec: FleetSpec, converters: list[str]) -> FleetStore:
@@ -139,15 +143,15 @@ class FleetStore:
         if fresh:  # one write per field for the batch (h5py costs ~0.2 ms per call)
             idx = np.array([r["i"] for r in fresh])
             sel = slice(int(idx[0]), int(idx[-1]) + 1) if np.all(np.diff(idx) == 1) else idx
-            sc, mt = f["scenarios"], f["metrics"]
+            sc, mt = self._sc, self._mt
             for name in SCENARIO_FIELDS:
                 vals = [r["scenario"][name] for r in fresh]
-                sc[name][sel] = (np.array([str(v).encode() for v in vals], _STR) if name in _STRINGS
-                                 else np.array(vals, float))
+                _put(sc[name], sel, np.array([str(v).encode() for v in vals], _STR) if name in _STRINGS
+                     else np.array(vals, float))
             for p in fresh[0]["scenario"]["spread"]:
-                sc[f"spread_{p}"][sel] = np.array([r["scenario"]["spread"][p] for r in fresh], float)
+                _put(sc[f"spread_{p}"], sel, np.array([r["scenario"]["spread"][p] for r in fresh], float))
             for name in METRICS:
-                mt[name][sel] = np.array([[row[name] for row in r["rows"]] for r in fresh], float)
+                _put(mt[name], sel, np.array([[row[name] for row in r["rows"]] for r in fresh], float))
         for r in fresh:
             i = r["i"]
             for j, data in sorted(r["traces"].items()):
@@ -162,13 +166,26 @@ class FleetStore:
                     self.failures_kept += 1
         f.flush()
         if fresh:
-            f["done"][sel] = 1
+            _put(self._done, sel, np.ones(len(idx), np.uint8))
             self.done[idx] = True
         f.flush()
         return kept
 
     def close(self) -> None:
         self.f.close()
+
+
+def _put(ds: h5py.Dataset, sel, arr: np.ndarray) -> None:
+    """``ds[sel] = arr`` for rows ``sel`` (a slice: one raw write of the block through h5py's
+    low-level API, without the high-level selection machinery; an index array: h5py's setitem)."""
+    if not isinstance(sel, slice):
+        ds[sel] = arr
+        return
+    arr = np.ascontiguousarray(arr, dtype=ds.dtype)
+    fspace = ds.id.get_space()
+    start = (sel.start,) + (0,) * (len(ds.shape) - 1)
+    fspace.select_hyperslab(start, arr.shape)
+    ds.id.write(h5py.h5s.create_simple(arr.shape), fspace, arr)
 
 
 def _verdicts():
