@@ -19,7 +19,7 @@ import numba as nb
 import numpy as np
 
 from . import controllers as ctl
-from . import inner
+from . import inner, inner_jac
 
 
 @nb.njit(cache=True, nogil=True)
@@ -89,7 +89,7 @@ def conv_blocks(x, sa, v, i, w, Fv, Fi, Fw, Gv, Gi):
         ctl.dispatch_jac_extra(code, x, idx, oo, vv, i, sa.P, To, Toi)
         if mode == inner.M_LC_CUR:
             ctl.dispatch_rhs(code, x, sa.dxo, idx, sa.off, v, i, w, sa.P)
-        inner.jac(mode, x, sa.dxo, idx, sa.off, sa.P, v, i, To, Toi, Jxx, Jxi)
+        inner_jac.jac(mode, x, sa.dxo, idx, sa.off, sa.P, v, i, To, Toi, Jxx, Jxi)
     for k in range(sa.nc):
         if sa.active[k] == 0.0:
             Jxx[k] = 0.0
