@@ -38,6 +38,27 @@ def test_symbolic_reused_after_trip_and_fault(rand_case):
     assert np.allclose(A @ _solve(net2, b), b, atol=1e-9 * np.abs(A).max())
 
 
+def test_shunt_fast_path_equals_a_full_build(rand_case):
+    """with_shunts (a load change and a fault: diagonal changes only) gives the Y_BB of a network
+    built from scratch for the same state, and factors that solve it; a second change starts
+    from the first's base, and the base network keeps its own Y_BB."""
+    case = rand_case(31, n_bus=30, n_conv=8)
+    st = initial_network_state(case)
+    net = AlgebraicNetwork(case, st)
+    A0 = net.Ybb.toarray()
+    b = np.arange(len(A0)) + 1j
+    for bus, dy in ((4, 0.3 - 0.1j), (7, 1.0 / complex(0.0, 1e-3))):
+        st2 = st.copy()
+        st2.bus_shunt[bus] += dy
+        fast = net.with_shunts(st2)
+        assert fast is not None
+        full = AlgebraicNetwork(case, st2).Ybb.toarray()
+        assert np.array_equal(fast.Ybb.toarray(), full)
+        assert np.allclose(full @ _solve(fast, b), b, atol=1e-9 * np.abs(full).max())
+        assert not np.array_equal(full, A0)
+    assert np.array_equal(net.Ybb.toarray(), A0)
+
+
 def test_small_pivot_returns_none():
     # a zero leading pivot whatever the symmetric ordering: no-pivoting LU must refuse
     B = sp.csc_matrix(np.array([[0.0, 1.0], [1.0, 0.0]], complex))

@@ -167,14 +167,30 @@ class AlgebraicNetwork:
         num = factorize_permuted(self.symbolic, Ap, Ai, Aq)
         if num is None:
             return None
-        Ybb = base.copy()
-        Ybb.data[diag_pos[jb]] += dy[buses]
         new = object.__new__(AlgebraicNetwork)
         new.__dict__.update(self.__dict__)
-        new.state, new.Ybb, new.Y = state, Ybb, None  # Y (augmented) is not kept on this path
+        new.state, new.Y = state, None  # Y (augmented) is not kept on this path
+        # Y_BB = base + the diagonal changes, built only if asked for (the run needs the factors)
+        new._Ybb, new._ybb_delta = None, (base, diag_pos[jb], dy[buses])
         Lx, Ux, Ud = num
         new.arrays = self.arrays._replace(Lx=Lx, Ux=Ux, Ud=1.0 / Ud)
         return new
+
+    @property
+    def Ybb(self) -> sp.csc_matrix:
+        """Y_BB (csc, system pu) of this network; on the :meth:`with_shunts` path built from the
+        base and its diagonal changes at first use."""
+        if self._Ybb is None:
+            base, pos, dy = self._ybb_delta
+            y = base.copy()
+            y.data[pos] += dy
+            self._Ybb = y
+        return self._Ybb
+
+    @Ybb.setter
+    def Ybb(self, value: sp.csc_matrix) -> None:
+        self._Ybb = value
+        self._ybb_delta = None
 
     def _fast_path(self):
         """The arrays of :meth:`with_shunts`, computed once per full build (shared by the networks
