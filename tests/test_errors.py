@@ -196,3 +196,19 @@ def test_divergence_stops_the_run_and_keeps_earlier_samples(monkeypatch):
     assert abs(run.t[-1] - 0.3) < 1e-9 and run.x[-1, 1] == 1e9  # the first bad sample is kept
     bound = sys.modules["gridforming.simulate"].DIVERGENCE_BOUND
     assert np.all(np.abs(run.x[:-1]) < bound) and len(run.t) == 31
+
+
+def test_divergence_check_finds_the_first_large_state_past_nans():
+    """The divergence guard's pre-check ignores NaN (NaN is not "large") but must not let a NaN
+    hide a large finite value elsewhere; it reports the first row beyond the bound."""
+    from gridforming.routine.model import DIVERGENCE_BOUND as B
+    from gridforming.routine.model import _diverged
+
+    X = np.zeros((6, 4))
+    assert _diverged(X, np.zeros(4)) is None
+    X[1, 0] = np.nan
+    assert _diverged(X, np.zeros(4)) is None
+    X[4, 3], X[5, 1] = -2 * B, 3 * B
+    assert _diverged(X, np.zeros(4)) == (4, 3, -2 * B)
+    X[4:] = 0.0
+    assert _diverged(X, np.array([np.nan, 0.0, 1.5 * B, 0.0])) == (6, 2, 1.5 * B)

@@ -336,8 +336,9 @@ def _diverged(X: np.ndarray, x_end: np.ndarray):
     len(X) if only the segment's end state is beyond it), or None."""
     with np.errstate(invalid="ignore"):
         for row0, M in ((0, X), (len(X), np.asarray(x_end)[None])):
-            if not M.size:
-                continue
+            if not M.size or not (np.fmax.reduce(M, axis=None) > DIVERGENCE_BOUND
+                                  or np.fmin.reduce(M, axis=None) < -DIVERGENCE_BOUND):
+                continue  # two NaN-ignoring reductions, no temporaries: the common case
             big = np.abs(M) > DIVERGENCE_BOUND  # NaN compares False
             rows = np.flatnonzero(big.any(axis=1))
             if len(rows):
