@@ -582,16 +582,17 @@ class DynamicForm(CompiledForm):
         e = Z[..., self.nx:self.nx + 2 * self.n_elements]
         return e[..., 0::2] + 1j * e[..., 1::2]
 
-    def signals(self, ts: np.ndarray, Z: np.ndarray) -> np.ndarray:
-        """Signals (nt, 7, nc) as :meth:`System.signals`, i from the coupling-current states."""
-        nc = int(self.sa.nc)
-        out = np.zeros((len(ts), len(self.SIGNALS), nc))
+    def signals(self, ts: np.ndarray, Z: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Signals (nt, len(SIGNALS), nc) as :meth:`System.signals` (``out`` likewise), i from
+        the coupling-current states."""
+        from .system import frequencies_to_hz, signal_buffer
+
+        out = signal_buffer(out, (len(ts), len(self.SIGNALS), int(self.sa.nc)))
         dz = np.zeros(self.n)
         if len(ts):
             dyn_signals(np.ascontiguousarray(ts, float), np.ascontiguousarray(np.atleast_2d(Z), float),
                         self.args, dz, out)
-        for q in (4, 11):  # f and f_meas: Hz
-            out[:, q, :] = self.f0_hz + out[:, q, :] / (2 * np.pi)
+        frequencies_to_hz(out, self.f0_hz)
         return out
 
 

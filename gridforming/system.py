@@ -184,6 +184,26 @@ def signals_comp(ts, X, args, dx, out):
     _signals_loop(rhs_kernel_comp, ts, X, args, dx, out)
 
 
+def signal_buffer(out: np.ndarray | None, shape: tuple) -> np.ndarray:
+    """``out`` checked (float64, C-contiguous, ``shape``: the compiled signal loops write it
+    directly), or a new zero array."""
+    if out is None:
+        return np.zeros(shape)
+    if out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
+        raise ValueError(f"signals: out must be a C-contiguous float64 array of shape {shape}, got "
+                         f"{out.dtype} {out.shape}")
+    return out
+
+
+def frequencies_to_hz(out: np.ndarray, f0_hz: float) -> None:
+    """The angular-frequency deviations (rad/s) of ``f`` and ``f_meas`` (signal rows 4 and 11) to
+    absolute frequencies in Hz, in place (f0 + w / (2 pi), the same rounding as out of place)."""
+    for q in (4, 11):
+        row = out[:, q, :]
+        np.divide(row, 2 * np.pi, out=row)
+        np.add(f0_hz, row, out=row)
+
+
 def _real_block(c: complex) -> np.ndarray:
     return np.array([[c.real, -c.imag], [c.imag, c.real]])
 
@@ -534,16 +554,17 @@ class System:
     SIGNALS = SIGNALS
     SIGNAL_UNITS = SIGNAL_UNITS
 
-    def signals(self, ts: np.ndarray, X: np.ndarray) -> np.ndarray:
-        """Signals (nt, len(SIGNALS), nc) in converter pu; ``f`` is the absolute frequency in Hz."""
-        out = np.zeros((len(ts), len(self.SIGNALS), int(self.sa.nc)))
+    def signals(self, ts: np.ndarray, X: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Signals (nt, len(SIGNALS), nc) in converter pu; ``f`` is the absolute frequency in Hz.
+        ``out``: a C-contiguous float array of that shape to fill (e.g. the run's own trace rows:
+        no second buffer and copy); a new one by default."""
+        out = signal_buffer(out, (len(ts), len(self.SIGNALS), int(self.sa.nc)))
         dx = np.zeros(self.nx)
         if len(ts):
             kernel, args = self.kernel
             entry = signals_comp if kernel is rhs_kernel_comp else signals_local
             entry(np.ascontiguousarray(ts, float), np.ascontiguousarray(X, float), args, dx, out)
-        for q in (4, 11):  # f and f_meas: Hz
-            out[:, q, :] = self.case.f0_hz + out[:, q, :] / (2 * np.pi)
+        frequencies_to_hz(out, self.case.f0_hz)
         return out
 
 

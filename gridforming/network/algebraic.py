@@ -201,12 +201,11 @@ class AlgebraicNetwork:
             base, shunts = self._base
             Ap, Ai, Aq0, where = permuted(self.symbolic, base)
             n = base.shape[0]
-            diag_pos = -np.ones(n, np.int64)
-            for j in range(n):
-                rows = base.indices[base.indptr[j]:base.indptr[j + 1]]
-                hit = np.flatnonzero(rows == j)
-                if len(hit):
-                    diag_pos[j] = base.indptr[j] + hit[0]
+            diag_pos = -np.ones(n, np.int64)  # position of (j, j) in base.data (first, if repeated)
+            cols = np.repeat(np.arange(n), np.diff(base.indptr))
+            hits = np.flatnonzero(base.indices == cols)
+            jj, first = np.unique(cols[hits], return_index=True)
+            diag_pos[jj] = hits[first]
             diag_q = np.where(diag_pos >= 0, where[np.maximum(diag_pos, 0)], -1)
             jb_of_bus = -np.ones(self.nodes.nb, np.int64)
             inb = self.B < self.nodes.nb

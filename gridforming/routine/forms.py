@@ -44,8 +44,8 @@ class Form:
                        kernel=s.kernel)
         return self.solver.integrate(prob, t0, t1, x, t_out, h0=h0)
 
-    def signals(self, ts: np.ndarray, X: np.ndarray) -> np.ndarray:
-        return self.system.signals(ts, X)
+    def signals(self, ts: np.ndarray, X: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        return self.system.signals(ts, X, out)
 
     def controller_part(self, x: np.ndarray) -> np.ndarray:
         return x[: self.system.nx]
@@ -131,8 +131,8 @@ class DynamicNetworkForm(Form):
     def integrate(self, t0, t1, x, t_out, h0):
         return self.solver.integrate(self.dyn.problem(), t0, t1, x, t_out, h0=h0)
 
-    def signals(self, ts, X):
-        return self.dyn.signals(ts, X)
+    def signals(self, ts, X, out=None):
+        return self.dyn.signals(ts, X, out)
 
     def after_event(self, t, x, changed):
         from ..dynamic import DynamicForm

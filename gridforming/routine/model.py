@@ -71,7 +71,7 @@ class Trace:
         if before is not None:
             end = self.done + int(np.searchsorted(self.T[self.done:self.filled], before - 1e-12))
         if end > self.done:
-            self.S[self.done:end] = form.signals(self.T[self.done:end], self.X[self.done:end])
+            form.signals(self.T[self.done:end], self.X[self.done:end], out=self.S[self.done:end])
             self.done = end
 
 
