@@ -147,12 +147,25 @@ def test_local_cluster_workers_run_without_forced_malloc_trimming():
     fleet's own cluster unsets it and pins numba/BLAS threads to 1."""
     from gridforming.fleet.executor import THREAD_ENV, executor
 
+    before = os.environ.get("MALLOC_TRIM_THRESHOLD_")
     with executor(None, 1) as ex:
         env = ex.client.run(lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_", *THREAD_ENV)})
     (worker_env,) = env.values()
     assert worker_env.pop("MALLOC_TRIM_THRESHOLD_") is None
     assert worker_env == THREAD_ENV
-    assert "MALLOC_TRIM_THRESHOLD_" not in os.environ  # the client's environment untouched
+    assert "MALLOC_TRIM_THRESHOLD_" not in os.environ or os.environ["MALLOC_TRIM_THRESHOLD_"] == before
+
+
+def test_local_cluster_workers_do_not_inherit_malloc_trimming_from_this_process(monkeypatch):
+    """Set in the client's environment (as an earlier Dask cluster's nannies leave it): the
+    fleet's workers still start without it, and the client's value is restored afterwards."""
+    from gridforming.fleet.executor import executor
+
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "65536")
+    with executor(None, 1) as ex:
+        env = ex.client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_"))
+    assert list(env.values()) == [None]
+    assert os.environ["MALLOC_TRIM_THRESHOLD_"] == "65536"
 
 
 def test_sigkill_then_resume_runs_every_scenario_exactly_once(reference, tmp_path):

@@ -36,6 +36,10 @@ THREAD_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_TH
               "MKL_NUM_THREADS": "1"}
 # Dask config for the local cluster: no malloc trimming forced on the workers (module docstring)
 LOCAL_CLUSTER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+# not inherited by the local cluster's workers, even when set in this process: Dask's nannies
+# write their pre-spawn environment into the process that runs them (for a LocalCluster, this
+# one), so an earlier cluster in the same process would otherwise pass it on
+UNSET_ENV = ("MALLOC_TRIM_THRESHOLD_",)
 
 
 class _Inline:
@@ -52,8 +56,10 @@ class _Dask:
         self.cluster = None
         if scheduler is None:
             n = workers or os.cpu_count() or 1
-            old = {k: os.environ.get(k) for k in THREAD_ENV}
+            old = {k: os.environ.get(k) for k in (*THREAD_ENV, *UNSET_ENV)}
             os.environ.update(THREAD_ENV)  # the worker processes inherit it
+            for k in UNSET_ENV:  # e.g. left in this process by an earlier Dask cluster's nannies
+                os.environ.pop(k, None)
             try:
                 with dask.config.set(LOCAL_CLUSTER_CONFIG):
                     self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
