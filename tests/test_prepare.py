@@ -154,7 +154,10 @@ def test_ctrl_c_stops_a_cli_run_and_keeps_it(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "gridforming", "run", "paper-smib", "--fidelity",
                              "lc", "--solver", "dopri5", "--t-end", "1e4", "--out", str(out),
                              "--run-id", "long", "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            # a terminal's SIGINT even when this process ignores it (started in the
+                            # background by a non-interactive shell: children inherit SIG_IGN)
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(8.0)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
