@@ -85,7 +85,7 @@ from .errors import InputError
 from .network.algebraic import source_voltages
 from .results import SIGNAL_UNITS, SIGNALS
 from .solvers.rosenbrock import register_entry, ros_core
-from .system import port_signals
+from .system import frequencies_to_hz, port_signals, signal_buffer
 
 # endpoint kinds of a series element (GROUND: the to-end of a fault element, voltage 0)
 NODE, SOURCE, CONV, GROUND = 0, 1, 2, 3
@@ -585,8 +585,6 @@ class DynamicForm(CompiledForm):
     def signals(self, ts: np.ndarray, Z: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Signals (nt, len(SIGNALS), nc) as :meth:`System.signals` (``out`` likewise), i from
         the coupling-current states."""
-        from .system import frequencies_to_hz, signal_buffer
-
         out = signal_buffer(out, (len(ts), len(self.SIGNALS), int(self.sa.nc)))
         dz = np.zeros(self.n)
         if len(ts):

@@ -153,7 +153,7 @@ def test_local_cluster_workers_run_without_forced_malloc_trimming():
     (worker_env,) = env.values()
     assert worker_env.pop("MALLOC_TRIM_THRESHOLD_") is None
     assert worker_env == THREAD_ENV
-    assert "MALLOC_TRIM_THRESHOLD_" not in os.environ or os.environ["MALLOC_TRIM_THRESHOLD_"] == before
+    assert os.environ.get("MALLOC_TRIM_THRESHOLD_") == before  # the client's environment as it was
 
 
 def test_local_cluster_workers_do_not_inherit_malloc_trimming_from_this_process(monkeypatch):
