@@ -18,11 +18,12 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from . import controllers as ctl
 from . import inner, inner_jac
+from ._jit import INTERNAL
+from .controllers.tables import call_energy, call_jac, call_jac_extra, call_rhs
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(**INTERNAL)
 def conv_rhs(x, dx, sa, v, i, w):
     """dx for every converter's states, ports (v, i) and network gradient w given."""
     for gi in range(len(sa.codes)):
@@ -30,13 +31,13 @@ def conv_rhs(x, dx, sa, v, i, w):
         code = sa.codes[gi]
         mode = sa.modes[gi]
         if mode == inner.M_IDEAL:
-            ctl.dispatch_rhs(code, x, dx, idx, sa.off, v, i, w, sa.P)
+            call_rhs(sa.k_rhs[code], x, dx, idx, sa.off, v, i, w, sa.P)
         elif mode == inner.M_LC_CUR:
-            ctl.dispatch_rhs(code, x, dx, idx, sa.off, v, i, w, sa.P)
+            call_rhs(sa.k_rhs[code], x, dx, idx, sa.off, v, i, w, sa.P)
             inner.rhs(mode, x, dx, idx, sa.off, sa.P, v, i)
         else:
             inner.fill_outer_voltage(x, idx, sa.off, sa.ooff, sa.vo)
-            ctl.dispatch_rhs(code, x, dx, idx, sa.ooff, sa.vo, i, w, sa.P)
+            call_rhs(sa.k_rhs[code], x, dx, idx, sa.ooff, sa.vo, i, w, sa.P)
             inner.rhs(mode, x, dx, idx, sa.off, sa.P, v, i)
     if sa.n_off > 0:
         for k in range(sa.nc):
@@ -46,7 +47,7 @@ def conv_rhs(x, dx, sa, v, i, w):
                     dx[o + q] = 0.0
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(**INTERNAL)
 def conv_blocks(x, sa, v, i, w, Fv, Fi, Fw, Gv, Gi):
     """Fill sa.Jxx, sa.Jxi (full per-converter blocks) and the 2x2 port blocks Fv .. Gi
     (the adjoint blocks Fw, Gv, Gi are those of ideal converters)."""
@@ -61,14 +62,14 @@ def conv_blocks(x, sa, v, i, w, Fv, Fi, Fw, Gv, Gi):
         code = sa.codes[gi]
         mode = sa.modes[gi]
         if mode == inner.M_IDEAL:
-            ctl.dispatch_jac(code, x, idx, sa.off, v, i, w, sa.P, Fv, Fi, Fw, Gv, Gi)
+            call_jac(sa.k_jac[code], x, idx, sa.off, v, i, w, sa.P, Fv, Fi, Fw, Gv, Gi)
             for n in range(len(idx)):
                 kk = idx[n]
                 for p in range(2):
                     for q in range(2):
                         Jxx[kk, p, q] = Fv[kk, p, q]
                         Jxi[kk, p, q] = Fi[kk, p, q]
-            ctl.dispatch_jac_extra(code, x, idx, sa.off, v, i, sa.P, Jxx, Jxi)
+            call_jac_extra(sa.k_jacx[code], x, idx, sa.off, v, i, sa.P, Jxx, Jxi)
             continue
         if mode == inner.M_LC_CUR:
             oo = sa.off
@@ -77,7 +78,7 @@ def conv_blocks(x, sa, v, i, w, Fv, Fi, Fw, Gv, Gi):
             inner.fill_outer_voltage(x, idx, sa.off, sa.ooff, sa.vo)
             oo = sa.ooff
             vv = sa.vo
-        ctl.dispatch_jac(code, x, idx, oo, vv, i, w, sa.P, Fv, Fi, Fw, Gv, Gi)
+        call_jac(sa.k_jac[code], x, idx, oo, vv, i, w, sa.P, Fv, Fi, Fw, Gv, Gi)
         for n in range(len(idx)):
             kk = idx[n]
             To[kk] = 0.0
@@ -86,9 +87,9 @@ def conv_blocks(x, sa, v, i, w, Fv, Fi, Fw, Gv, Gi):
                 for q in range(2):
                     To[kk, p, q] = Fv[kk, p, q]
                     Toi[kk, p, q] = Fi[kk, p, q]
-        ctl.dispatch_jac_extra(code, x, idx, oo, vv, i, sa.P, To, Toi)
+        call_jac_extra(sa.k_jacx[code], x, idx, oo, vv, i, sa.P, To, Toi)
         if mode == inner.M_LC_CUR:
-            ctl.dispatch_rhs(code, x, sa.dxo, idx, sa.off, v, i, w, sa.P)
+            call_rhs(sa.k_rhs[code], x, sa.dxo, idx, sa.off, v, i, w, sa.P)
         inner_jac.jac(mode, x, sa.dxo, idx, sa.off, sa.P, v, i, To, Toi, Jxx, Jxi)
     for k in range(sa.nc):
         if sa.active[k] == 0.0:
@@ -108,7 +109,7 @@ def _angle_rate(vx, vy, dvx, dvy):
     return (vx * dvy - vy * dvx) / r2 if r2 > 0 else 0.0
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(**INTERNAL)
 def conv_signal_extras(x, dx, sa, v, i, w, H, extra):
     """Storage function H[k] of the outer loop and the inner signals extra[0..4, k]: bridge
     current, its ratio to i_max, saturation activity, |Z_v|, and the outer loop's own angular
@@ -119,10 +120,10 @@ def conv_signal_extras(x, dx, sa, v, i, w, H, extra):
         code = sa.codes[gi]
         mode = sa.modes[gi]
         if mode == inner.M_IDEAL or mode == inner.M_LC_CUR:
-            ctl.dispatch_energy(code, idx, v, i, sa.P, H)
+            call_energy(sa.k_energy[code], idx, v, i, sa.P, H)
             src = dx
             if mode == inner.M_LC_CUR:
-                ctl.dispatch_rhs(code, x, sa.dxo, idx, sa.off, v, i, w, sa.P)
+                call_rhs(sa.k_rhs[code], x, sa.dxo, idx, sa.off, v, i, w, sa.P)
                 src = sa.dxo
             for n in range(len(idx)):
                 kk = idx[n]
@@ -130,12 +131,39 @@ def conv_signal_extras(x, dx, sa, v, i, w, H, extra):
                 extra[4, kk] = _angle_rate(v[kk].real, v[kk].imag, src[o], src[o + 1])
         else:
             inner.fill_outer_voltage(x, idx, sa.off, sa.ooff, sa.vo)
-            ctl.dispatch_energy(code, idx, sa.vo, i, sa.P, H)
+            call_energy(sa.k_energy[code], idx, sa.vo, i, sa.P, H)
             for n in range(len(idx)):
                 kk = idx[n]
                 o = sa.ooff[kk]
                 extra[4, kk] = _angle_rate(sa.vo[kk].real, sa.vo[kk].imag, dx[o], dx[o + 1])
     inner.signals(x, sa.off, sa.P, v, i, sa.dxo, extra)
+
+
+@nb.njit(**INTERNAL)
+def ideal_signal_extras(x, dx, sa, v, i, w, H, extra):
+    """:func:`conv_signal_extras` for a system of ideal converters without virtual impedance: the
+    bridge current is the port current, no saturation, no Z_v (the values of
+    :func:`.inner.signals` for that mode), so the ideal signals compile no inner layer."""
+    for gi in range(len(sa.codes)):
+        idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
+        call_energy(sa.k_energy[sa.codes[gi]], idx, v, i, sa.P, H)
+    c_imax = inner.ICOL0 + inner.I_IMAX
+    for kk in range(len(sa.off)):
+        o = sa.off[kk]
+        extra[4, kk] = _angle_rate(v[kk].real, v[kk].imag, dx[o], dx[o + 1])
+        ix = i[kk].real
+        iy = i[kk].imag
+        ic = np.sqrt(ix * ix + iy * iy)
+        extra[0, kk] = ic
+        extra[1, kk] = ic / sa.P[kk, c_imax]
+        extra[2, kk] = 0.0
+        extra[3, kk] = 0.0
+
+
+@nb.njit(cache=True, nogil=True)
+def conv_rhs_py(x, dx, sa, v, i, w):
+    """:func:`conv_rhs` callable from Python (compiled only when a Python caller needs it)."""
+    conv_rhs(x, dx, sa, v, i, w)
 
 
 def scratch(nc: int, nx: int, ns_max: int, no_max: int) -> dict:

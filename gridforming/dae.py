@@ -24,6 +24,7 @@ import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
+from ._jit import INTERNAL
 from .converter import conv_blocks, conv_rhs
 from .errors import InputError
 from .network.algebraic import source_voltages
@@ -53,7 +54,7 @@ def _ports_from_z(t, z, net, sa, buf, dae):
         buf.iconv[k] = net.ycs[k] * (v[k] - u)
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(**INTERNAL)
 def dae_kernel(t, z, dz, args):
     """F(t, z) of M z' = F: controller rows, then the network rows."""
     net, sa, buf, dae = args
@@ -77,7 +78,7 @@ def dae_kernel(t, z, dz, args):
             dz[nx + 2 * jb + 1] -= c.imag
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(**INTERNAL)
 def dae_jac_kernel(t, z, vals, args):
     """Values of dF/dz in the fixed CSC pattern of :class:`DaeForm`."""
     net, sa, buf, dae = args
@@ -109,6 +110,18 @@ def dae_jac_kernel(t, z, vals, args):
                 vals[dae.posB[k, 2 * p + 1]] = -m1 if on else 0.0
 
 
+@nb.njit(cache=True, nogil=True)
+def dae_kernel_py(t, z, dz, args):
+    """:func:`dae_kernel` callable from Python (the form's ``residual``)."""
+    dae_kernel(t, z, dz, args)
+
+
+@nb.njit(cache=True, nogil=True)
+def dae_jac_kernel_py(t, z, vals, args):
+    """:func:`dae_jac_kernel` callable from Python (the form's ``jacobian``)."""
+    dae_jac_kernel(t, z, vals, args)
+
+
 class CompiledForm:
     """Shared solver-facing part of a compiled DAE form (``n``, ``pattern``, ``mass_diag``,
     ``args`` and ``kernels()`` = (F kernel, Jacobian kernel) set by the subclass)."""
@@ -121,12 +134,12 @@ class CompiledForm:
 
     def residual(self, t: float, z: np.ndarray) -> np.ndarray:
         dz = np.zeros(self.n)
-        self.kernels()[0](float(t), np.ascontiguousarray(z, float), dz, self.args)
+        self.python_kernels()[0](float(t), np.ascontiguousarray(z, float), dz, self.args)
         return dz
 
     def jacobian(self, t: float, z: np.ndarray) -> sp.csc_matrix:
         vals = np.zeros(len(self.pattern[1]))
-        self.kernels()[1](float(t), np.ascontiguousarray(z, float), vals, self.args)
+        self.python_kernels()[1](float(t), np.ascontiguousarray(z, float), vals, self.args)
         indptr, indices, n = self.pattern
         return sp.csc_matrix((vals, indices, indptr), shape=(n, n))
 
@@ -138,6 +151,7 @@ class DaeForm(CompiledForm):
         if system.sa.adj:
             raise InputError("the DAE form is not available for the `network` gradient mode "
                              "(its Jacobian is dense by construction)")
+        system.enable_jacobians()
         net = system.net
         a = net.arrays
         sa = system.sa
@@ -224,6 +238,9 @@ class DaeForm(CompiledForm):
     def kernels(self):
         return dae_kernel, dae_jac_kernel
 
+    def python_kernels(self):
+        return dae_kernel_py, dae_jac_kernel_py
+
     def with_system_arrays(self, sa) -> DaeForm:
         """The same form (pattern, positions) for new parameter rows ``sa`` of the same layout and
         converter status (the pattern depends on the network and the layout only)."""
@@ -237,11 +254,11 @@ class DaeForm(CompiledForm):
 
 
 @nb.njit(cache=True, nogil=True)
-def _rodas4_dae(args, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps, autonomous,
+def _rodas4_dae(args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps, autonomous,
                 jac_reuse, mass, st, tab, counters):
     """Rodas4 bound to the DAE kernels (cached; see solvers.rosenbrock.register_entry)."""
-    return ros_core(dae_kernel, args, dae_jac_kernel, jargs, t0, t1, x0, t_out, X_out, rtol, atol,
+    return ros_core(dae_kernel, args, dae_jac_kernel, args, t0, t1, x0, t_out, X_out, rtol, atol,
                        h0, hmax, max_steps, autonomous, jac_reuse, mass, st, tab, counters)
 
 
-register_entry(dae_kernel, dae_jac_kernel, _rodas4_dae)
+register_entry(dae_kernel, dae_jac_kernel, _rodas4_dae, shared_args=True)

@@ -79,6 +79,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ._jit import INTERNAL
 from .converter import conv_blocks, conv_rhs, conv_signal_extras
 from .dae import CompiledForm
 from .errors import InputError
@@ -124,7 +125,7 @@ def _endpoint(kind, idx, d):
     return d.v[idx]
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(**INTERNAL)
 def dyn_kernel(t, z, dz, args):
     """F(t, z) of M z' = F: controller rows, element rows, node rows (docs/model.md 2, item 2)."""
     sa, d = args
@@ -155,7 +156,7 @@ def dyn_kernel(t, z, dz, args):
             dz[b + 2 * d.ti[e] + 1] += c.imag
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(**INTERNAL)
 def dyn_jac_kernel(t, z, vals, args):
     """Values of dF/dz in the fixed CSC pattern of :class:`DynamicForm`."""
     sa, d = args
@@ -172,6 +173,18 @@ def dyn_jac_kernel(t, z, vals, args):
                 vals[d.posA[k, p * NS + q]] = sa.Jxx[k, p, q] if on else 0.0
             vals[d.posI[k, 2 * p]] = s * sa.Jxi[k, p, 0] if on else 0.0
             vals[d.posI[k, 2 * p + 1]] = s * sa.Jxi[k, p, 1] if on else 0.0
+
+
+@nb.njit(cache=True, nogil=True)
+def dyn_kernel_py(t, z, dz, args):
+    """:func:`dyn_kernel` callable from Python (the form's ``residual``)."""
+    dyn_kernel(t, z, dz, args)
+
+
+@nb.njit(cache=True, nogil=True)
+def dyn_jac_kernel_py(t, z, vals, args):
+    """:func:`dyn_jac_kernel` callable from Python (the form's ``jacobian``)."""
+    dyn_jac_kernel(t, z, vals, args)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -266,6 +279,7 @@ class DynamicForm(CompiledForm):
         if system.sa.adj:
             raise InputError("the dynamic network form is not available for the `network` gradient "
                              "mode (it needs the algebraic network's adjoint)")
+        system.enable_jacobians()
         case = system.case
         st = net_state if net_state is not None else system.net_state
         self.system = system
@@ -526,6 +540,9 @@ class DynamicForm(CompiledForm):
     def kernels(self):
         return dyn_kernel, dyn_jac_kernel
 
+    def python_kernels(self):
+        return dyn_kernel_py, dyn_jac_kernel_py
+
     def initial_state(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:
         """z = [x, i_E, V_N] with the network at steady state for the controller states x.
 
@@ -595,11 +612,11 @@ class DynamicForm(CompiledForm):
 
 
 @nb.njit(cache=True, nogil=True)
-def _rodas4_dyn(args, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps, autonomous,
+def _rodas4_dyn(args, t0, t1, x0, t_out, X_out, rtol, atol, h0, hmax, max_steps, autonomous,
                 jac_reuse, mass, st, tab, counters):
     """Rodas4 bound to the dynamic-network kernels (cached; see solvers.rosenbrock.register_entry)."""
-    return ros_core(dyn_kernel, args, dyn_jac_kernel, jargs, t0, t1, x0, t_out, X_out, rtol, atol,
+    return ros_core(dyn_kernel, args, dyn_jac_kernel, args, t0, t1, x0, t_out, X_out, rtol, atol,
                        h0, hmax, max_steps, autonomous, jac_reuse, mass, st, tab, counters)
 
 
-register_entry(dyn_kernel, dyn_jac_kernel, _rodas4_dyn)
+register_entry(dyn_kernel, dyn_jac_kernel, _rodas4_dyn, shared_args=True)

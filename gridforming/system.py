@@ -30,8 +30,17 @@ import scipy.sparse as sp
 
 from . import controllers as ctl
 from . import inner, rows
+from ._jit import INTERNAL
 from .case import Case
-from .converter import conv_blocks, conv_rhs, conv_signal_extras, scratch
+from .controllers.tables import call_cotangent, call_rhs, kernels_in
+from .converter import (
+    conv_blocks,
+    conv_rhs,
+    conv_rhs_py,
+    conv_signal_extras,
+    ideal_signal_extras,
+    scratch,
+)
 from .errors import InputError
 from .network.algebraic import AlgebraicNetwork, NetworkState, net_adjoint_fast, net_currents
 from .results import SIGNAL_UNITS, SIGNALS
@@ -39,7 +48,8 @@ from .solvers.dopri5 import dopri5_core, register_entry
 
 SysArrays = namedtuple(
     "SysArrays", ["nc", "off", "codes", "modes", "grp_ptr", "grp_idx", "P", "scale", "active", "adj",
-                  "n_off", "n_comp", "ns", "ooff", "vo", "To", "Toi", "dxo", "Jxx", "Jxi"]
+                  "n_off", "n_comp", "ns", "ooff", "vo", "To", "Toi", "dxo", "Jxx", "Jxi",
+                  "k_rhs", "k_cot", "k_jac", "k_jacx", "k_energy"]
 )
 NET_CACHE_SIZE = 16  # full network builds kept per system (System._built)
 Buf = namedtuple("Buf", ["v", "isys", "iconv", "w", "g", "h", "VB", "vs", "work", "tmp"])
@@ -60,14 +70,14 @@ def _ports_local(t, x, net, sa, buf):
     net_currents(t, v, net, buf.VB, buf.iconv, buf.vs)
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(**INTERNAL)
 def _adjoint(x, net, sa, buf):
     """Network gradient w = T^T g of the adjoint controllers' cotangents g (called, not inlined:
     the ideal kernel carries it behind a branch)."""
     nc = sa.nc
     for gi in range(len(sa.codes)):
         idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
-        ctl.dispatch_cotangent(sa.codes[gi], x, idx, sa.off, buf.v, buf.iconv, sa.P, buf.g)
+        call_cotangent(sa.k_cot[sa.codes[gi]], x, idx, sa.off, buf.v, buf.iconv, sa.P, buf.g)
     for k in range(nc):
         buf.h[k] = sa.scale[k] * np.conj(buf.g[k]) * sa.active[k]
     net_adjoint_fast(net.nB, net.pcc_in, net.pcc_out, net.yc, net.Lp, net.Li, net.Lx, net.Up,
@@ -86,10 +96,10 @@ def _ports(t, x, net, sa, buf):
 
 @nb.njit(cache=True, nogil=True, inline="always")
 def _controllers(x, dx, sa, buf):
-    """Ideal converters only: the registry's kernels inlined (the hot path)."""
+    """Ideal converters only: each group's rhs kernel from the system's table (the hot path)."""
     for gi in range(len(sa.codes)):
         idx = sa.grp_idx[sa.grp_ptr[gi]:sa.grp_ptr[gi + 1]]
-        ctl.dispatch_rhs(sa.codes[gi], x, dx, idx, sa.off, buf.v, buf.iconv, buf.w, sa.P)
+        call_rhs(sa.k_rhs[sa.codes[gi]], x, dx, idx, sa.off, buf.v, buf.iconv, buf.w, sa.P)
     if sa.n_off > 0:
         for k in range(sa.nc):
             if sa.active[k] == 0.0:
@@ -107,7 +117,7 @@ def system_rhs(t, x, dx, net, sa, buf):
         conv_rhs(x, dx, sa, buf.v, buf.iconv, buf.w)
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(**INTERNAL)
 def rhs_kernel(t, x, dx, args):
     """Solver-facing kernel f(t, x, dx, args), args = (net, sa, buf), ideal converters, with the
     network adjoint for adjoint controllers (PH-LVOC ``network`` gradient mode).
@@ -123,7 +133,7 @@ def rhs_kernel(t, x, dx, args):
     _controllers(x, dx, sa, buf)
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(**INTERNAL)
 def rhs_kernel_comp(t, x, dx, args):
     """Solver-facing kernel for systems with composite (lc, virtual-impedance) converters."""
     net, sa, buf = args
@@ -137,7 +147,7 @@ def system_blocks(t, x, net, sa, buf, Fv, Fi, Fw, Gv, Gi):
     conv_blocks(x, sa, buf.v, buf.iconv, buf.w, Fv, Fi, Fw, Gv, Gi)
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(**INTERNAL)
 def port_signals(n, v, iconv, dx, off, H, extra, out):
     """Row n of the signals (:data:`SIGNALS` order): |v|, angle, P, Q, the outer loop's angular
     frequency deviation (rad/s; extra[4]), |i|, H, the inner signals (|i_conv|, |i_conv| / i_max,
@@ -161,7 +171,7 @@ def port_signals(n, v, iconv, dx, off, H, extra, out):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _signals_loop(kernel, ts, X, args, dx, out):
+def _signals_loop(kernel, extras, ts, X, args, dx, out):
     """Per saved time: |v|, angle, P, Q, f-deviation (rad/s), |i|, H (out[:, q, k]); the ports and
     dx from the run's own right-hand-side kernel (called; one cached entry per kernel)."""
     net, sa, buf = args
@@ -170,18 +180,19 @@ def _signals_loop(kernel, ts, X, args, dx, out):
     for n in range(len(ts)):
         x = X[n]
         kernel(ts[n], x, dx, args)
-        conv_signal_extras(x, dx, sa, buf.v, buf.iconv, buf.w, H, extra)
+        extras(x, dx, sa, buf.v, buf.iconv, buf.w, H, extra)
         port_signals(n, buf.v, buf.iconv, dx, sa.off, H, extra, out)
 
 
 @nb.njit(cache=True, nogil=True)
 def signals_local(ts, X, args, dx, out):
-    _signals_loop(rhs_kernel, ts, X, args, dx, out)
+    """Signals of a system of ideal converters (every converter's mode M_IDEAL)."""
+    _signals_loop(rhs_kernel, ideal_signal_extras, ts, X, args, dx, out)
 
 
 @nb.njit(cache=True, nogil=True)
 def signals_comp(ts, X, args, dx, out):
-    _signals_loop(rhs_kernel_comp, ts, X, args, dx, out)
+    _signals_loop(rhs_kernel_comp, conv_signal_extras, ts, X, args, dx, out)
 
 
 def signal_buffer(out: np.ndarray | None, shape: tuple) -> np.ndarray:
@@ -258,12 +269,22 @@ class System:
         self.state_names = [f"{names[k]}.{s}" for k in range(nc) for s in lay[kind_of[k]][0]]
         self.state_units = [u for k in range(nc) for u in lay[kind_of[k]][1]]
         no_max = max([len(m.STATES) for m in mods] + [2])
-        self.sa = SysArrays(nc=np.int64(nc), off=off, codes=(ukeys // 16).astype(np.int64),
+        if adj and np.any(modes_all != inner.M_IDEAL):
+            bad = names[int(np.flatnonzero(modes_all != inner.M_IDEAL)[0])]
+            raise InputError(f'converter "{bad}": a system with a `network`-gradient controller '
+                             "needs every converter at the ideal fidelity without limiter")
+        codes = (ukeys // 16).astype(np.int64)
+        self.sa = SysArrays(nc=np.int64(nc), off=off, codes=codes,
                             modes=(ukeys % 16).astype(np.int64), grp_ptr=grp_ptr,
                             grp_idx=grp_idx, P=P, scale=scale.astype(float),
                             active=np.ones(nc), adj=bool(adj), n_off=np.int64(0),
                             n_comp=np.int64(np.sum(modes_all != inner.M_IDEAL)), ns=ns, ooff=ooff,
-                            **scratch(nc, self.nx, int(ns.max()) if nc else 2, no_max))
+                            **scratch(nc, self.nx, int(ns.max()) if nc else 2, no_max),
+                            k_rhs=ctl.kernel_table("rhs", codes),
+                            k_cot=ctl.kernel_table("cotangent", codes, unset=not adj),
+                            k_jac=ctl.kernel_table("jac", codes, unset=True),
+                            k_jacx=ctl.kernel_table("jac_extra", codes, unset=True),
+                            k_energy=ctl.kernel_table("energy", codes))
         self.net_state = net_state or initial_network_state(case)
         self.set_network(self.net_state)
         disp = case.dispatch
@@ -394,7 +415,16 @@ class System:
         VB, _ = self.net.solve(v, float(t))
         return v, b.iconv.copy(), VB, b.w.copy()
 
+    def enable_jacobians(self) -> None:
+        """Put the controllers' Jacobian kernels into the system's tables (each compiled on first
+        use).  Until then their slots write NaN blocks: a run that needs no Jacobian (DOPRI5)
+        compiles none.  Every path that evaluates Jacobian blocks calls this first."""
+        if kernels_in(self.sa.k_jac) == {ctl.tables.UNSET["jac"]}:
+            self.sa = self.sa._replace(k_jac=ctl.kernel_table("jac", self.sa.codes),
+                                       k_jacx=ctl.kernel_table("jac_extra", self.sa.codes))
+
     def blocks(self, t: float, x: np.ndarray):
+        self.enable_jacobians()
         nc = int(self.sa.nc)
         arrs = [np.zeros((nc, 2, 2)) for _ in range(5)]
         system_blocks(float(t), np.ascontiguousarray(x, float), self.net.arrays, self.sa, self.buf,
@@ -425,7 +455,7 @@ class System:
         # controller part with these ports
         dx = np.zeros(nx)
         w = np.zeros(len(v), complex)
-        conv_rhs(np.ascontiguousarray(x), dx, sa, v, iconv, w)
+        conv_rhs_py(np.ascontiguousarray(x), dx, sa, v, iconv, w)
         G = self.net.Ybb @ VB + self.net.Ybs @ vs
         Gc = np.zeros(ny // 2, complex)
         on = a.pcc_b >= 0

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
 
 from gridforming.network.algebraic import AlgebraicNetwork, initial_network_state, lu_solve
-from gridforming.network.sparse_lu import Symbolic, factorize
+from gridforming.network.sparse_lu import Symbolic, _etree, _heapsort, _row_patterns, factorize
 
 
 def _solve(net, b):
@@ -22,6 +23,32 @@ def test_factors_solve_random_network(rand_case):
     A = net.Ybb.toarray()
     b = np.random.default_rng(0).normal(size=len(A)) + 0j
     assert np.allclose(A @ _solve(net, b), b, atol=1e-11)
+
+
+def test_heapsort_sorts_any_segment_in_place():
+    rng = np.random.default_rng(3)
+    for m in (0, 1, 2, 3, 7, 64, 501):
+        a = rng.integers(-50, 50, size=m + 10)  # repeated values too
+        ref = a.copy()
+        ref[4:4 + m] = np.sort(ref[4:4 + m])
+        _heapsort(a, 4, 4 + m)
+        assert np.array_equal(a, ref)  # sorted inside, untouched outside
+
+
+def test_row_patterns_are_the_sorted_rows_of_the_factor():
+    """L's row patterns against the structure of a dense LU of a random pattern (no cancellation:
+    positive entries, diagonally dominant)."""
+    rng = np.random.default_rng(5)
+    n = 40
+    M = sp.random(n, n, density=0.08, random_state=6, data_rvs=lambda k: rng.random(k) + 0.1)
+    S = ((M + M.T) + sp.diags(np.full(n, 2.0 * n))).tocsc()
+    S.sort_indices()
+    parent = _etree(n, S.indptr.astype(np.int64), S.indices.astype(np.int64))
+    rp, ri = _row_patterns(n, S.indptr.astype(np.int64), S.indices.astype(np.int64), parent)
+    _, L, _ = sla.lu(S.toarray())
+    for k in range(n):
+        expect = np.flatnonzero(np.abs(L[k, :k]) > 0)
+        assert np.array_equal(ri[rp[k]:rp[k + 1]], expect)
 
 
 def test_symbolic_reused_after_trip_and_fault(rand_case):

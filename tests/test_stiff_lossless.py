@@ -127,7 +127,7 @@ def _pairing(form, z, h=1e-3):
     st = Structure(indptr, indices, n)
     q, jmap, dpos, Wp, Wi, Lp, Li, Up, Ui, pr, swp, swa, swb = st.core_arrays(form.mass_diag)
     J = np.zeros(len(indices))
-    form.kernels()[1](0.0, z, J, form.args)
+    form.python_kernels()[1](0.0, z, J, form.args)
     Wx, rs, mq = np.zeros(len(Wi)), np.ones(n), form.mass_diag[q]
 
     def bad_pivot(jm):

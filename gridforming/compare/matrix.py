@@ -8,12 +8,13 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 from ..cases import load_case
 from ..errors import InputError
 from . import designs as dz
-from . import runner
+from . import runner, warmup
 from .scenarios import SCENARIOS, Scenario, fault_bus, with_line_xr
 
 
@@ -76,6 +77,17 @@ def tune(case, plan: Plan, log) -> dict:
     return out
 
 
+def _start_warmup(plan: Plan, log) -> warmup.Warmup | None:
+    """The forms after the first (``ideal`` on the algebraic network) compiled in a second process
+    while the first runs (:mod:`.warmup`), on the first case that has them."""
+    for spec in plan.cases:
+        forms = [(f, "algebraic") for f in spec.fidelities if f != "ideal"]
+        forms += [("ideal", "dynamic"), ("lc", "dynamic")] if spec.dynamic else []
+        if forms:
+            return warmup.start(spec.name, spec.options, plan.designs, forms, log)
+    return None
+
+
 def execute(plan: Plan, out_dir: Path, log=print) -> dict:
     """Run the plan; every run goes to ``out_dir/runs.h5``; returns the collected results."""
     plan.check()
@@ -88,6 +100,7 @@ def execute(plan: Plan, out_dir: Path, log=print) -> dict:
     cases = {c.label: c.build() for c in plan.cases}
     log(f"cases built ({time.perf_counter() - t0:.1f} s): "
         + ", ".join(f"{n} ({c.n_conv} converters)" for n, c in cases.items()))
+    warm = _start_warmup(plan, log)
     tunings = {"default": {k: {"scale": 1.0, "params": dz.design(k).params()} for k in plan.designs}}
     tuning_info = None
     if "matched" in plan.tunings:
@@ -104,6 +117,8 @@ def execute(plan: Plan, out_dir: Path, log=print) -> dict:
             forms += [("ideal", "dynamic"), ("lc", "dynamic")]
         for tuning in plan.tunings:
             for fid, net in forms:
+                if warm is not None and (fid, net) in warm.forms:
+                    warm.wait(partial(warmup.compile_rest, case, plan.designs, warm.forms))
                 for key in plan.designs:
                     d = dz.design(key)
                     # the dynamic network: the ideal scenarios, and the fault at lc

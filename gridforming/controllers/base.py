@@ -145,12 +145,26 @@ def default_initial_states(rows: np.ndarray, v: np.ndarray, i: np.ndarray, n_sta
 
 
 # default kernels for the optional parts of the contract
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def no_cotangent(x, idx, off, v, i, P, g):
     for n in range(len(idx)):
         g[idx[n]] = 0j
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def no_jac_extra(x, idx, off, v, i, P, Jxx, Jxi):
     pass
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def jac_unset(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi):
+    """The Jacobian slot of a system whose Jacobians were not enabled (``System.enable_jacobians``):
+    NaN blocks, so that a caller that forgot fails loudly instead of using stale values."""
+    for n in range(len(idx)):
+        kk = idx[n]
+        Fv[kk] = np.nan
+        Fi[kk] = np.nan
+
+
+#: the kernels of the contract's optional parts, for a controller that does not define them
+OPTIONAL_DEFAULTS = {"cotangent": no_cotangent, "jac_extra": no_jac_extra}

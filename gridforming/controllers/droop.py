@@ -86,7 +86,7 @@ setpoint = reference_setpoint(
     "(docs/model.md 5); the droop slopes and the filter are unchanged.")
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def rhs(x, dx, idx, off, v, i, w, P):
     for n in range(len(idx)):
         kk = idx[n]
@@ -107,7 +107,7 @@ def rhs(x, dx, idx, off, v, i, w, P):
         dx[o + 2] = wc * (p - x[o + 2])
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi):
     """2x2 blocks of the voltage rows (dF/dv at fixed i and p_m, dF/di)."""
     for n in range(len(idx)):
@@ -144,7 +144,7 @@ def jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi):
         Gi[kk] = 0.0
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def jac_extra(x, idx, off, v, i, P, Jxx, Jxi):
     """Rows and columns of p_m (state 2) in the full blocks."""
     for n in range(len(idx)):
@@ -163,7 +163,7 @@ def jac_extra(x, idx, off, v, i, P, Jxx, Jxi):
         Jxi[kk, 2, 1] = wc * vy
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def energy(idx, v, i, P, out):
     """Droop has no storage function: NaN."""
     for n in range(len(idx)):

@@ -56,7 +56,7 @@ def setup(case, idx: np.ndarray, values: dict, s_pu: np.ndarray, v: np.ndarray) 
     return rows
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def rhs(x, dx, idx, off, v, i, w, P):
     # real arithmetic: f = eta e^{j kappa} ((p - j q) v / v*^2 - i) + alpha_d Phi v
     for n in range(len(idx)):
@@ -84,7 +84,7 @@ def rhs(x, dx, idx, off, v, i, w, P):
         dx[o + 1] = es * ax + ec * ay + ad * vy
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi):
     for n in range(len(idx)):
         kk = idx[n]
@@ -117,7 +117,7 @@ def jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi):
         Gi[kk] = 0.0
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def energy(idx, v, i, P, out):
     for n in range(len(idx)):
         out[idx[n]] = np.nan

@@ -216,7 +216,7 @@ setpoint = reference_setpoint(
 # ---------------------------------------------------------------------------
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
+@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def _sat(y):
     if y > 1.0:
         return 1.0
@@ -225,7 +225,7 @@ def _sat(y):
     return y
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def _core(vx, vy, ix, iy, row):
     """r2, Ptil, Qtil, Phi, z, P/r2, Q/r2 at (v, i)."""
     r2 = vx * vx + vy * vy
@@ -240,7 +240,7 @@ def _core(vx, vy, ix, iy, row):
     return r2, Pt, Qt, Phi, Qt * Phi, pn, qn
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def rhs(x, dx, idx, off, v, i, w, P):
     for n in range(len(idx)):
         kk = idx[n]
@@ -268,7 +268,7 @@ def rhs(x, dx, idx, off, v, i, w, P):
             dx[o + 2] = 0.0
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def _grads(vx, vy, ix, iy, r2, pn, qn, Phi, Qt, cf):
     """Gradients (w.r.t. v at fixed i, and w.r.t. i) of Ptil, Qtil and z = Qtil Phi."""
     # grad_v Ptil = (-i + 2 (P/r2) v) / r2 ; grad_v Qtil = (-J i + 2 (Q/r2) v) / r2, J i = (-iy, ix)
@@ -289,7 +289,7 @@ def _grads(vx, vy, ix, iy, r2, pn, qn, Phi, Qt, cf):
     return dPvx, dPvy, dQvx, dQvy, dPix, dPiy, dQix, dQiy, dzvx, dzvy, dzix, dziy
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi):
     for n in range(len(idx)):
         kk = idx[n]
@@ -347,7 +347,7 @@ def jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi):
         Gi[kk] = 0.0
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def jac_s(x, idx, off, v, i, P, Fs, Sv, Si, Ss):
     """The relay-state couplings the assembler's 2x2 blocks cannot hold (hysteresis mode).
 
@@ -388,7 +388,7 @@ def jac_s(x, idx, off, v, i, P, Fs, Sv, Si, Ss):
             Ss[kk] = -1.0 / tau
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def jac_extra(x, idx, off, v, i, P, Jxx, Jxi):
     """Full-state blocks for the relay state s (index 2): Jxx[k] over (v_d, v_q, s), Jxi[k]."""
     nc = Jxx.shape[0]
@@ -408,7 +408,7 @@ def jac_extra(x, idx, off, v, i, P, Jxx, Jxi):
         Jxi[kk, 2, 1] = Si[kk, 1]
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def energy(idx, v, i, P, out):
     """H_C = Phi^2 / (2 eps^2), Phi = 1/2 C_f (|v|^2 - v_ref^2)."""
     for n in range(len(idx)):

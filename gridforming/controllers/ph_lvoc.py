@@ -118,7 +118,7 @@ def model_impedance(row: np.ndarray, z_c: complex) -> complex:
 # ---------------------------------------------------------------------------
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def _local_pq(vx, vy, ix, iy, zr, zx):
     """Local model: P, Q, grad P, grad Q (w.r.t. v, u fixed), u, (g, b) of y_m."""
     ux = vx - (zr * ix - zx * iy)
@@ -139,7 +139,7 @@ def _local_pq(vx, vy, ix, iy, zr, zx):
     return P, Q, gPx, gPy, gQx, gQy, ux, uy, g, b
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def rhs(x, dx, idx, off, v, i, w, P):
     for n in range(len(idx)):
         kk = idx[n]
@@ -175,7 +175,7 @@ def rhs(x, dx, idx, off, v, i, w, P):
         dx[o + 1] = -eta * gy - c * vy * vg
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def cotangent(x, idx, off, v, i, P, gout):
     """g_k = dH_k/di_k|_v for the network mode: al Pt v - al Qt J v."""
     for n in range(len(idx)):
@@ -195,7 +195,7 @@ def cotangent(x, idx, off, v, i, P, gout):
         gout[kk] = al * (Pt * vx + Qt * vy) + 1j * al * (Pt * vy - Qt * vx)
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def _outer(ax, ay, bx, by, M, s):
     M[0, 0] += s * ax * bx
     M[0, 1] += s * ax * by
@@ -203,12 +203,34 @@ def _outer(ax, ay, bx, by, M, s):
     M[1, 1] += s * ay * by
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _mm(A, B, out):
+    """out = A @ B for 2x2 arrays (written out: numba's matmul compiles BLAS glue and a
+    shape-error path, seconds on a first run)."""
+    for p in range(2):
+        for q in range(2):
+            out[p, q] = A[p, 0] * B[0, q] + A[p, 1] * B[1, q]
+
+
+@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _put(out, kk, s, A, D):
+    """out[kk] = s A - D (2x2)."""
+    for p in range(2):
+        for q in range(2):
+            out[kk, p, q] = s * A[p, q] - D[p, q]
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi):
     Hvv = np.zeros((2, 2))
     Hvu = np.zeros((2, 2))
     R = np.zeros((2, 2))
     D = np.zeros((2, 2))
+    T = np.zeros((2, 2))
+    U = np.zeros((2, 2))
+    S = np.zeros((2, 2))
+    Zm = np.zeros((2, 2))
+    Z0 = np.zeros((2, 2))
     for n in range(len(idx)):
         kk = idx[n]
         vx = v[kk].real
@@ -288,19 +310,29 @@ def jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi):
         D[1, 1] = cc * (vg / rho + vy * gy / rho - vg * vy * vy / rho**3)
         if row[C_MODE] == 0.0:
             # u = v - Zm i: dF/dv|_i = -R (Hvv + Hvu) - D ; dF/di = R Hvu Zm
-            S = Hvv + Hvu
-            Fv[kk] = -(R @ S) - D
+            for p in range(2):
+                for q in range(2):
+                    S[p, q] = Hvv[p, q] + Hvu[p, q]
+            _mm(R, S, T)
+            _put(Fv, kk, -1.0, T, D)
             zr = row[C_ZR]
             zx = row[C_ZX]
-            Zm = np.array([[zr, -zx], [zx, zr]])
-            Fi[kk] = (R @ Hvu) @ Zm
+            Zm[0, 0] = zr
+            Zm[0, 1] = -zx
+            Zm[1, 0] = zx
+            Zm[1, 1] = zr
+            _mm(R, Hvu, T)
+            _mm(T, Zm, U)
+            _put(Fi, kk, 1.0, U, Z0)
             Fw[kk] = 0.0
             Gv[kk] = 0.0
             Gi[kk] = 0.0
         else:
-            Fv[kk] = -(R @ Hvv) - D
-            Fi[kk] = -(R @ Hvu)
-            Fw[kk] = -R
+            _mm(R, Hvv, T)
+            _put(Fv, kk, -1.0, T, D)
+            _mm(R, Hvu, T)
+            _put(Fi, kk, -1.0, T, Z0)
+            _put(Fw, kk, -1.0, R, Z0)
             al = row[C_ALPHA]
             # g = al Pt v - al Qt J v
             jix = -iy
@@ -315,14 +347,14 @@ def jac(x, idx, off, v, i, w, P, Fv, Fi, Fw, Gv, Gi):
             _outer(jvx, jvy, jix, jiy, G, -al)
             G[0, 1] += al * Qt
             G[1, 0] += -al * Qt
-            Gv[kk] = G
+            _put(Gv, kk, 1.0, G, Z0)
             H = np.zeros((2, 2))
             _outer(vx, vy, vx, vy, H, al)
             _outer(jvx, jvy, jvx, jvy, H, al)
-            Gi[kk] = H
+            _put(Gi, kk, 1.0, H, Z0)
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def energy(idx, v, i, P, out):
     """H_k of eq. (13) with the converter's own P, Q model (local or true)."""
     for n in range(len(idx)):

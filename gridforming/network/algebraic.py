@@ -30,6 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .._jit import INTERNAL
 from ..case import Case
 from ..errors import InputError
 from .ybus import NodeMap, build_augmented, conv_admittance_sys
@@ -427,7 +428,7 @@ def net_currents(t, v, net, y, ic, vs):
         ic[k] = net.ycs[k] * (v[k] - u)
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(**INTERNAL)
 def net_adjoint_fast(nB, pcc_in, pcc_out, yc, Lp, Li, Lx, Up, Ui, Ux, Ud, h, w, z):
     """Fast path of :func:`net_adjoint` (z: work of length nB)."""
     for j in range(nB):

@@ -71,8 +71,35 @@ def _row_patterns(n, Ap, Ai, parent):
                 ri[pos] = i
                 pos += 1
                 i = parent[i]
-        ri[rp[k]:rp[k + 1]] = np.sort(ri[rp[k]:rp[k + 1]])
+        _heapsort(ri, rp[k], rp[k + 1])
     return rp, ri
+
+
+@nb.njit(cache=True, inline="always")
+def _sift(a, lo, root, end):
+    """Sift a[lo + root] down the max-heap a[lo:lo + end] (0-based heap positions)."""
+    while True:
+        child = 2 * root + 1
+        if child >= end:
+            return
+        if child + 1 < end and a[lo + child + 1] > a[lo + child]:
+            child += 1
+        if a[lo + root] >= a[lo + child]:
+            return
+        a[lo + root], a[lo + child] = a[lo + child], a[lo + root]
+        root = child
+
+
+@nb.njit(cache=True, inline="always")
+def _heapsort(a, lo, hi):
+    """Sort a[lo:hi] in place (heapsort: O(m log m) for any input; a few loops to compile where
+    np.sort would compile numba's generic quicksort, about 2 s on a first run)."""
+    m = hi - lo
+    for root in range(m // 2 - 1, -1, -1):
+        _sift(a, lo, root, m)
+    for end in range(m - 1, 0, -1):
+        a[lo], a[lo + end] = a[lo + end], a[lo]
+        _sift(a, lo, 0, end)
 
 
 @nb.njit(cache=True)

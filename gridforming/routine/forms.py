@@ -76,6 +76,7 @@ def dae_form(system):
     every run)."""
     from ..dae import DaeForm as _Dae
 
+    system.enable_jacobians()  # before system.sa is kept as the cache key
     cache = system.__dict__.setdefault("_dae_forms", {})
     a = system.net.arrays
     hit = cache.pop(id(a), None)  # re-inserted below: the most recently used last
@@ -103,6 +104,7 @@ class DynamicNetworkForm(Form):
         self.line_dynamics = line_dynamics
         # the form of the run's start is kept per fault-bus set (a prepared model's runs share it)
         cache = {} if cache is None else cache
+        system.enable_jacobians()  # before system.sa is kept as the cache key
         hit = cache.get(fault_buses)
         if hit is None or hit[0] is not system.net.arrays or hit[1] is not system.sa:
             hit = (system.net.arrays, system.sa,

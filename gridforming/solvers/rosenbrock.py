@@ -432,8 +432,13 @@ def rodas4_integrate(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, ato
 _ENTRIES: dict = {}
 
 
-def register_entry(fun, jfun, entry) -> None:
+def register_entry(fun, jfun, entry, shared_args: bool = False) -> None:
     """Register a cached ``entry(args, jargs, t0, ...)`` = :func:`ros_core` bound to (fun, jfun).
+
+    ``shared_args``: the entry is ``entry(args, t0, ...)`` and passes ``args`` to both kernels,
+    for problems whose two kernels take the same arguments (used when ``jargs is args``): one
+    argument tuple to unbox, which halves the entry's Python-call wrapper (seconds of compiling
+    for the big argument tuples of the network forms).
 
     Example (in the module that defines the kernels)::
 
@@ -445,7 +450,7 @@ def register_entry(fun, jfun, entry) -> None:
 
         register_entry(my_f, my_j, _rodas4_mine)
     """
-    _ENTRIES[(fun, jfun)] = entry
+    _ENTRIES[(fun, jfun)] = (entry, bool(shared_args))
 
 
 class _Rosenbrock(Solver):
@@ -497,8 +502,10 @@ class _Rosenbrock(Solver):
                 int(self.options.get("max_steps", 10_000_000)) - self._used,
                 bool(problem.autonomous), bool(self.options.get("jac_reuse", False)), mass,
                 st.core_arrays(mass), self.TAB, cnt)
-        entry = _ENTRIES.get((fun, jfun))
-        if entry is not None:
+        entry, shared = _ENTRIES.get((fun, jfun), (None, False))
+        if entry is not None and shared and jargs is args:
+            status, t, x, h, nfill, bad = entry(args, *rest)
+        elif entry is not None and not shared:
             status, t, x, h, nfill, bad = entry(args, jargs, *rest)
         else:
             status, t, x, h, nfill, bad = rodas4_integrate(fun, args, jfun, jargs, *rest)
