@@ -26,6 +26,10 @@ import sys
 import time
 
 WARM_T = 1e-4  # s: the child's integration (a few steps compile the whole loop)
+# the design the child integrates when the plan has it: dVOC's kernels are the smallest, so the
+# child's share (on the critical path) carries the least controller code and this process compiles
+# the larger Jacobian kernels in its own share
+WARM_FIRST = "dvoc"
 
 
 def cache_is_cold() -> bool:
@@ -103,6 +107,7 @@ def integrate_once(case, designs: list[str], forms: list[tuple[str, str]]) -> in
     from ..routine.forms import make_form
 
     n = 0
+    designs = sorted(designs, key=lambda k: k != WARM_FIRST)  # stable: the rest in plan order
     for (_, net), model in _models(case, designs, forms, every=False):
         form = make_form(model.system, model.solver, net)
         x = form.initial(None)

@@ -77,6 +77,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from .._jit import INTERNAL
 from ..network.sparse_lu import _numeric
 from ._common import wrms_norm
 from ._lu import (
@@ -108,6 +109,136 @@ _STEPS, _ACC, _REJ, _RHS, _JAC, _LU, _TNS, _STOP = range(8)  # _TNS, _STOP: Solv
 
 
 _norm = wrms_norm
+
+
+# --- the step's array passes, compiled once and shared by every entry (smaller entries) --------
+
+@nb.njit(**INTERNAL)
+def _start_norms(x, f0, mass, rtol, atol):
+    """RMS norms of x and of M f0 in the error weights (the initial-step heuristic)."""
+    n = len(x)
+    s0 = 0.0
+    s1 = 0.0
+    for i in range(n):
+        sc = atol + rtol * abs(x[i])
+        s0 += (x[i] / sc) ** 2
+        s1 += (mass[i] * f0[i] / sc) ** 2
+    return np.sqrt(s0 / max(n, 1)), np.sqrt(s1 / max(n, 1))
+
+
+@nb.njit(**INTERNAL)
+def _euler(u, x, h, mass, f0):
+    for i in range(len(x)):
+        u[i] = x[i] + h * mass[i] * f0[i]
+
+
+@nb.njit(**INTERNAL)
+def _probe_norm(x, fu, f0, rtol, atol, h):
+    """RMS of (f(u) - f0) in the error weights, over h (the heuristic's second derivative)."""
+    n = len(x)
+    s2 = 0.0
+    for i in range(n):
+        sc = atol + rtol * abs(x[i])
+        s2 += ((fu[i] - f0[i]) / sc) ** 2
+    return np.sqrt(s2 / max(n, 1)) / h
+
+
+@nb.njit(**INTERNAL)
+def _stage_point(u, x, A, K, s):
+    """u = x + sum_j<s A[s, j] K[j] (streaming passes over the rows of K)."""
+    n = len(x)
+    for i in range(n):
+        u[i] = x[i]
+    for j in range(s):
+        a = A[s, j]
+        Kj = K[j]
+        for i in range(n):
+            u[i] += a * Kj[i]
+
+
+@nb.njit(**INTERNAL)
+def _stage_rhs(r, work2, fu, ft, mass, K, C, D, s, h):
+    """r = f(u) + h D[s] f_t + M sum_j<s (C[s, j] / h) K[j]: stage s's right-hand side."""
+    n = len(r)
+    hd = h * D[s]
+    for i in range(n):
+        work2[i] = 0.0
+    for j in range(s):
+        c = C[s, j] / h
+        Kj = K[j]
+        for i in range(n):
+            work2[i] += c * Kj[i]
+    for i in range(n):
+        r[i] = fu[i] + hd * ft[i] + mass[i] * work2[i]
+
+
+@nb.njit(**INTERNAL)
+def _combine(xn, err, x, K, B, E, ns):
+    """xn = x + sum_j B[j] K[j] and err = sum_j E[j] K[j]."""
+    n = len(x)
+    for i in range(n):
+        xn[i] = x[i]
+        err[i] = 0.0
+    for j in range(ns):
+        b = B[j]
+        e = E[j]
+        Kj = K[j]
+        for i in range(n):
+            xn[i] += b * Kj[i]
+            err[i] += e * Kj[i]
+
+
+@nb.njit(**INTERNAL)
+def _all_finite(a):
+    finite = True
+    for i in range(len(a)):
+        if not np.isfinite(a[i]):
+            finite = False
+    return finite
+
+
+@nb.njit(**INTERNAL)
+def _dense_coefficients(u, work2, K, H, ns):
+    """H_1 = sum_j H[0, j] K[j] (into u), H_2 likewise (into work2): the continuous extension."""
+    n = len(u)
+    for i in range(n):
+        u[i] = 0.0
+        work2[i] = 0.0
+    for j in range(ns - 1):
+        a1 = H[0, j]
+        a2 = H[1, j]
+        Kj = K[j]
+        for i in range(n):
+            u[i] += a1 * Kj[i]
+            work2[i] += a2 * Kj[i]
+
+
+@nb.njit(**INTERNAL)
+def _dense_fill(X_out, t_out, jout, tn, t, h, x, xn, u, work2, f0, fu, mass, dense_h):
+    """Fill X_out at the requested times in (t, tn]; returns the next output index.  Dense
+    output of the method (H_1, H_2 in u, work2) or cubic Hermite on (x, x' = f/m) at both ends
+    on differential rows and linear on algebraic rows (f at tn in fu)."""
+    n = len(x)
+    nout = len(t_out)
+    while jout < nout and t_out[jout] <= tn:
+        th = (t_out[jout] - t) / h
+        th1 = 1.0 - th
+        Xo = X_out[jout]
+        if dense_h:
+            for i in range(n):
+                Xo[i] = th1 * x[i] + th * (xn[i] + th1 * (u[i] + th * work2[i]))
+        else:
+            h01 = th * th * (3.0 - 2.0 * th)
+            h10 = h * th * th1 * th1
+            h11 = -h * th * th * th1
+            for i in range(n):
+                if mass[i] != 0.0:
+                    Xo[i] = (x[i] + h01 * (xn[i] - x[i])
+                             + (h10 * f0[i] + h11 * fu[i]) / mass[i])
+                else:
+                    Xo[i] = th1 * x[i] + th * xn[i]
+        jout += 1
+    return jout
 
 
 @nb.njit(nogil=True, inline="always")
@@ -173,14 +304,7 @@ def ros_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, h
         h = 0.0
     elif not (h0 > 0.0 and np.isfinite(h0)):
         # Hairer's initial step heuristic on the differential rows (explicit Euler probe)
-        s0 = 0.0
-        s1 = 0.0
-        for i in range(n):
-            sc = atol + rtol * abs(x[i])
-            s0 += (x[i] / sc) ** 2
-            s1 += (mass[i] * f0[i] / sc) ** 2
-        d0 = np.sqrt(s0 / max(n, 1))
-        d1 = np.sqrt(s1 / max(n, 1))
+        d0, d1 = _start_norms(x, f0, mass, rtol, atol)
         if not (np.isfinite(d0) and np.isfinite(d1)):  # f(x0) (or x0) overflows: no step size
             d0 = 0.0
             d1 = 0.0
@@ -190,15 +314,10 @@ def ros_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, h
         else:
             h = 0.01 * d0 / d1
         h = min(h, span, hmax)
-        for i in range(n):
-            u[i] = x[i] + h * mass[i] * f0[i]
+        _euler(u, x, h, mass, f0)
         fun(t + h, u, fu, args)
         counters[_RHS] += 1
-        s2 = 0.0
-        for i in range(n):
-            sc = atol + rtol * abs(x[i])
-            s2 += ((fu[i] - f0[i]) / sc) ** 2
-        d2 = np.sqrt(s2 / max(n, 1)) / h
+        d2 = _probe_norm(x, fu, f0, rtol, atol, h)
         if not np.isfinite(d2):  # the probe overflowed: no step from this estimate (h1 = 0)
             d2 = np.inf
         if d1 <= 1e-15 and d2 <= 1e-15:
@@ -293,44 +412,16 @@ def ros_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, h
                 for i in range(n):
                     fu[i] = f0[i]
             else:
-                for i in range(n):
-                    u[i] = x[i]
-                for j in range(s):
-                    a = A[s, j]
-                    Kj = K[j]
-                    for i in range(n):
-                        u[i] += a * Kj[i]
+                _stage_point(u, x, A, K, s)
                 fun(t + CT[s] * h, u, fu, args)
-            hd = h * D[s]
-            for i in range(n):
-                work2[i] = 0.0
-            for j in range(s):
-                c = C[s, j] / h
-                Kj = K[j]
-                for i in range(n):
-                    work2[i] += c * Kj[i]
-            for i in range(n):
-                r[i] = fu[i] + hd * ft[i] + mass[i] * work2[i]
+            _stage_rhs(r, work2, fu, ft, mass, K, C, D, s, h)
             _lu_solve_rows(n, qr, q, rs, Lp, Li, Lx, Up, Ui, Ux, Ud, r, y, K[s])
         counters[_RHS] += ns - 1
         counters[_STEPS] += 1
-        for i in range(n):
-            xn[i] = x[i]
-            err[i] = 0.0
-        for j in range(ns):
-            b = B[j]
-            e = E[j]
-            Kj = K[j]
-            for i in range(n):
-                xn[i] += b * Kj[i]
-                err[i] += e * Kj[i]
+        _combine(xn, err, x, K, B, E, ns)
         en = _norm(err, x, xn, rtol, atol)
         if not np.isfinite(en):
-            finite = True
-            for i in range(n):
-                if not np.isfinite(xn[i]):
-                    finite = False
-            if h < 1e-10 * max(span, 1e-300) and not finite:
+            if h < 1e-10 * max(span, 1e-300) and not _all_finite(xn):
                 status = 3
                 break
             counters[_REJ] += 1
@@ -344,40 +435,13 @@ def ros_core(fun, args, jfun, jargs, t0, t1, x0, t_out, X_out, rtol, atol, h0, h
             have_fnew = False
             if jout < nout and t_out[jout] <= tn:
                 if dense == DENSE_H:
-                    # H_1, H_2 of the method's continuous extension, once per step
-                    for i in range(n):
-                        u[i] = 0.0
-                        work2[i] = 0.0
-                    for j in range(ns - 1):
-                        a1 = H[0, j]
-                        a2 = H[1, j]
-                        Kj = K[j]
-                        for i in range(n):
-                            u[i] += a1 * Kj[i]
-                            work2[i] += a2 * Kj[i]
+                    _dense_coefficients(u, work2, K, H, ns)  # H_1, H_2, once per step
                 else:  # cubic Hermite: needs f at the new point (reused by the next step)
                     fun(tn, xn, fu, args)
                     counters[_RHS] += 1
                     have_fnew = True
-            while jout < nout and t_out[jout] <= tn:
-                th = (t_out[jout] - t) / h
-                th1 = 1.0 - th
-                Xo = X_out[jout]
-                if dense == DENSE_H:
-                    for i in range(n):
-                        Xo[i] = th1 * x[i] + th * (xn[i] + th1 * (u[i] + th * work2[i]))
-                else:
-                    # differential rows: Hermite on (x, x' = f/m) at both ends; algebraic: linear
-                    h01 = th * th * (3.0 - 2.0 * th)
-                    h10 = h * th * th1 * th1
-                    h11 = -h * th * th * th1
-                    for i in range(n):
-                        if mass[i] != 0.0:
-                            Xo[i] = (x[i] + h01 * (xn[i] - x[i])
-                                     + (h10 * f0[i] + h11 * fu[i]) / mass[i])
-                        else:
-                            Xo[i] = th1 * x[i] + th * xn[i]
-                jout += 1
+            jout = _dense_fill(X_out, t_out, jout, tn, t, h, x, xn, u, work2, f0, fu, mass,
+                               dense == DENSE_H)
             t = tn
             for i in range(n):
                 x[i] = xn[i]
