@@ -415,6 +415,11 @@ class System:
         VB, _ = self.net.solve(v, float(t))
         return v, b.iconv.copy(), VB, b.w.copy()
 
+    def __reduce__(self):
+        raise TypeError("a System holds the addresses of this process's compiled kernels "
+                        "(controllers.tables) and cannot be pickled or copied; build it again "
+                        "where it is needed (System(case, ...) or gf.prepare(...))")
+
     def enable_jacobians(self) -> None:
         """Put the controllers' Jacobian kernels into the system's tables (each compiled on first
         use).  Until then their slots write NaN blocks: a run that needs no Jacobian (DOPRI5)

@@ -15,7 +15,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from _bench_stiff_scenario import make_system, scenario_events
 
-from gridforming.dynamic import DynamicForm, dyn_jac_kernel, dyn_kernel
+from gridforming.dynamic import DynamicForm, dyn_jac_kernel_py, dyn_kernel_py
 from gridforming.events import EventContext
 from gridforming.network.sparse_lu import _numeric
 from gridforming.solvers._lu import PIVOT_TOL, Structure, _build_w, _lu_solve
@@ -113,8 +113,8 @@ def kernel_profile(case, args, bus) -> dict:
     def timed(fn, *a):
         return max(best(lambda: fn(*a)) - best(lambda: _noop(*a)), 0.0), best(lambda: _noop(*a))
 
-    t_rhs, ovh = timed(dyn_kernel, 0.3, z, dz, args_)
-    t_jac, _ = timed(dyn_jac_kernel, 0.3, z, vals, args_)
+    t_rhs, ovh = timed(dyn_kernel_py, 0.3, z, dz, args_)
+    t_jac, _ = timed(dyn_jac_kernel_py, 0.3, z, vals, args_)
     mass_q = np.ascontiguousarray(form.mass_diag[q])
     Wx = np.zeros(len(Wi))
     rs = np.ones(n)

@@ -102,3 +102,13 @@ def test_a_compiled_caller_runs_the_kernel_at_the_table_s_address():
         got = np.zeros(len(x))
         one_group(ctl.kernel_table("rhs", [code]), code, x, got, idx, off, v, i, w, P)
         assert np.array_equal(got, ref) and np.any(ref != 0.0)
+
+
+def test_a_system_refuses_pickling(rand_case):
+    """Its tables hold this process's addresses: pickled into another process they would point
+    anywhere, so it says so instead."""
+    import pickle
+
+    s = System(rand_case(43, n_bus=5, n_conv=2), "dvoc")
+    with pytest.raises(TypeError, match="cannot be pickled"):
+        pickle.dumps(s)

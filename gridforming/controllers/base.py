@@ -36,8 +36,10 @@ Python hooks
 * optional ``filter_setup(rows, b_f) -> rows``: the rows once the ``lc`` filter susceptance
   ``b_f`` (pu) is known, for a law that uses the filter capacitance.
 
-Compiled group kernels (``numba.njit(cache=True, nogil=True)``, called, not inlined: the
-registry's switch calls them and LLVM inlines the small ones) over the converters ``idx``
+Compiled group kernels (``numba.njit(cache=True, nogil=True, error_model="numpy")``; the
+compiled callers reach them by address through a system's kernel tables,
+:mod:`.tables`, whose C calling convention cannot pass an exception on: hence numpy's
+division semantics, inf/NaN instead of ZeroDivisionError) over the converters ``idx``
 with state offsets ``off``, parameter rows
 ``P`` (one row per converter, all converters), port voltages ``v`` and currents ``i``:
 
