@@ -9,9 +9,11 @@ the package's cache files are deleted (numba recompiles on first use).
 
 Only this package's own cache files are touched.  numba names them
 ``<module file stem>.<qualified name>-<line>.py<XY>.nbi`` / ``....nbc`` and puts them, for a
-source directory D, in ``D/__pycache__`` (in-tree), or in ``<root>/<basename(D)>_<sha1(D)>``
-under ``NUMBA_CACHE_DIR`` or the user-wide numba cache directory; other packages' files in those
-roots are left alone.  When a file cannot be deleted or the stamp cannot be written, a
+source directory D, in ``<root>/<basename(D)>_<sha1(D)>`` under ``NUMBA_CACHE_DIR`` when it is
+set (and nowhere else), else in ``D/__pycache__`` (in-tree) or the user-wide numba cache
+directory; other packages' files in those roots are left alone, and so are the files of the
+other configuration (a process with its own ``NUMBA_CACHE_DIR`` leaves the in-tree cache, which
+has its own stamp, alone).  When a file cannot be deleted or the stamp cannot be written, a
 :class:`NumbaCacheWarning` says so (and the check runs again at the next import).
 """
 
@@ -62,11 +64,13 @@ def _user_wide_root() -> Path | None:
 
 
 def _cache_files(pkg: Path, cache_dir: str | None) -> list[Path]:
-    """This package's numba cache files: per source directory, files named after its modules."""
-    roots = [Path(cache_dir)] if cache_dir else []
-    user = _user_wide_root()
-    if user is not None:
-        roots.append(user)
+    """This package's numba cache files where numba looks with this ``cache_dir``: per source
+    directory, files named after its modules."""
+    if cache_dir:  # numba's user-provided locator comes first and is then the only one used
+        roots, in_tree = [Path(cache_dir)], False
+    else:
+        user = _user_wide_root()
+        roots, in_tree = ([user] if user is not None else []), True
     found: list[Path] = []
     by_dir: dict[Path, set[str]] = {}
     for src in pkg.rglob("*.py"):
@@ -75,7 +79,8 @@ def _cache_files(pkg: Path, cache_dir: str | None) -> list[Path]:
     for d, stems in by_dir.items():
         # numba takes the path it was given (abspath); the package may also be reached resolved
         variants = {Path(os.path.abspath(d)), d.resolve()}
-        places = [d / "__pycache__"] + [r / _subdir(v) for r in roots for v in variants]
+        places = ([d / "__pycache__"] if in_tree else []) + [r / _subdir(v) for r in roots
+                                                              for v in variants]
         for place in places:
             if not place.is_dir():
                 continue

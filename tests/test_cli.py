@@ -449,10 +449,13 @@ def _fake_package(root):
         return f"{os.path.basename(p)}_{hashlib.sha1(p.encode()).hexdigest()}"
 
     nc = root / "numba_cache"
-    ours = [pkg / "__pycache__" / "mod.f-3.py311.nbi", pkg / "__pycache__" / "mod.f-3.py311.0.nbc",
-            nc / sub(pkg) / "mod.g-7.py311.nbi", nc / sub(pkg / "sub") / "kern.h-1.py311.0.nbc"]
+    ours = [nc / sub(pkg) / "mod.g-7.py311.nbi", nc / sub(pkg / "sub") / "kern.h-1.py311.0.nbc",
+            nc / sub(pkg) / "mod.f-3.py311.0.nbc"]
+    # the in-tree cache is the other configuration's (numba does not look there while
+    # NUMBA_CACHE_DIR is set; it has its own stamp): left alone, like other packages' files
     theirs = [pkg / "__pycache__" / "mod.cpython-311.pyc", nc / "otherpkg_0123abcd" / "mod.f-3.py311.nbi",
-              nc / "loose.f-1.py311.nbi", nc / sub(pkg) / "unrelated.f-1.py311.nbi"]
+              nc / "loose.f-1.py311.nbi", nc / sub(pkg) / "unrelated.f-1.py311.nbi",
+              pkg / "__pycache__" / "mod.f-3.py311.nbi", pkg / "__pycache__" / "mod.f-3.py311.0.nbc"]
     for f in ours + theirs:
         f.parent.mkdir(parents=True, exist_ok=True)
         f.write_bytes(b"x")
@@ -460,8 +463,9 @@ def _fake_package(root):
 
 
 def test_numba_cache_cleans_only_this_packages_files(tmp_path, monkeypatch):
-    """A source change deletes this package's cache files, in __pycache__ and in its own folders of
-    NUMBA_CACHE_DIR, and nothing else (before: every *.nbi / *.nbc under NUMBA_CACHE_DIR)."""
+    """A source change deletes this package's cache files in its own folders of NUMBA_CACHE_DIR and
+    nothing else (before: every *.nbi / *.nbc under NUMBA_CACHE_DIR, and the in-tree cache of the
+    configuration without NUMBA_CACHE_DIR, which then recompiled everything)."""
     import warnings
 
     from gridforming import _numba_cache as nc_mod
@@ -498,7 +502,7 @@ def test_numba_cache_warns_when_it_cannot_delete_or_write_the_stamp(tmp_path, mo
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(Path, "unlink", refuse_unlink)
-        with pytest.warns(nc_mod.NumbaCacheWarning, match=r"could not delete 4 stale numba cache file\(s\)"
+        with pytest.warns(nc_mod.NumbaCacheWarning, match=r"could not delete 3 stale numba cache file\(s\)"
                                                           r".*Permission denied"):
             nc_mod.ensure_consistent()
     assert all(f.exists() for f in ours)

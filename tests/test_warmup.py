@@ -24,9 +24,16 @@ def test_a_fresh_cache_is_cold(tmp_path):
 
 def test_the_child_s_share_fills_the_cache_the_check_reads():
     """After one short lc integration the Rosenbrock entry is in numba's cache: the cold check
-    reads numba's cache layout correctly (it would say cold forever if that layout changed)."""
+    reads the index numba writes (it would say cold forever if numba's layout changed).  The
+    entry may have been compiled earlier in this process and its files removed since (another
+    process's cache check), so it is saved again as numba saves a fresh compile."""
+    from gridforming import dae
+
     case = gf.load_case("paper-smib")
     assert warmup.integrate_once(case, ["dvoc"], [("lc", "algebraic")]) == 1
+    assert dae._rodas4_dae.overloads
+    for sig, cres in dae._rodas4_dae.overloads.items():
+        dae._rodas4_dae._cache.save_overload(sig, cres)
     assert not warmup.cache_is_cold()
 
 
