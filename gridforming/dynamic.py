@@ -85,8 +85,8 @@ from .dae import CompiledForm
 from .errors import InputError
 from .network.algebraic import source_voltages
 from .results import SIGNAL_UNITS, SIGNALS
+from .signals import frequencies_to_hz, port_signals, signal_buffer
 from .solvers.rosenbrock import register_entry, ros_core
-from .system import frequencies_to_hz, port_signals, signal_buffer
 
 # endpoint kinds of a series element (GROUND: the to-end of a fault element, voltage 0)
 NODE, SOURCE, CONV, GROUND = 0, 1, 2, 3

@@ -2,8 +2,8 @@
 
 Adding a controller: write its module (contract in :mod:`.base`) and add it to ``_MODULES``
 below; no other file changes.  A module's code is its position in ``_MODULES``.  The compiled
-callers reach a controller's kernels through tables of first-class functions indexed by code
-(:func:`kernel_table`), built per system from the codes it uses.
+callers reach a controller's kernels by address, through tables indexed by code
+(:func:`kernel_table`, :mod:`.tables`) that each system builds from the codes it uses.
 """
 
 from __future__ import annotations
