@@ -260,20 +260,24 @@ class LoadChange(Event):
     def apply(self, ctx):
         case = ctx.case
         ld = case.loads
-        idx = range(len(ld)) if self.load is None else [case.load_index(self.load)]
-        vd = case.dispatch.v_bus
+        idx = np.arange(len(ld)) if self.load is None else np.array([case.load_index(self.load)])
         cur = ctx.system.load_state
-        for j in idx:
-            s_old = cur[j]
-            if self.scale is not None:
-                s_new = ld.s[j] * self.scale
-            else:
-                p = s_old.real if self.p_mw is None else self.p_mw / case.s_base_mva
-                q = s_old.imag if self.q_mvar is None else self.q_mvar / case.s_base_mva
-                s_new = complex(p, q)
-            b = ld.bus[j]
-            ctx.net_state.bus_shunt[b] += np.conj(s_new - s_old) / abs(vd[b]) ** 2
-            cur[j] = s_new
+        s_old = cur[idx]
+        if self.scale is not None:
+            s_new = ld.s[idx] * self.scale
+        else:
+            s_new = s_old.copy()
+            if self.p_mw is not None:
+                s_new.real = self.p_mw / case.s_base_mva
+            if self.q_mvar is not None:
+                s_new.imag = self.q_mvar / case.s_base_mva
+        b = ld.bus[idx]
+        v = case.dispatch.v_bus[b]
+        # |v|^2 rounded as abs(v) ** 2 of one load at a time (hypot, pow), added in load order
+        # (np.add.at is unbuffered): bit-identical to the load-by-load update
+        mag2 = np.power(np.hypot(v.real, v.imag), np.full(len(b), 2.0))
+        np.add.at(ctx.net_state.bus_shunt, b, np.conj(s_new - s_old) / mag2)
+        cur[idx] = s_new
         ctx.refactor = True
 
 

@@ -104,3 +104,38 @@ def test_event_text_form_round_trip():
         gf.parse_event("sag@0.5:dept=0.2")
     with pytest.raises(gf.InputError, match='unknown kind "flood"'):
         gf.parse_event("flood@1")
+
+
+@pytest.mark.parametrize("kw", [{"scale": 1.3}, {"load": 1, "p_mw": 0.7}, {"load": 0, "q_mvar": -0.2},
+                                {"scale": 0.0}])
+def test_a_load_change_adds_each_load_s_shunt_at_its_bus_as_a_load_by_load_update(kw):
+    """The vectorized update of every load equals the constant-impedance shunt change
+    conj(s_new - s_old) / |v_dispatch|^2 of each load added at its bus one load at a time (twice:
+    the second change starts from the first's loads), to the bit."""
+    from types import SimpleNamespace
+
+    from gridforming.network.algebraic import initial_network_state
+
+    case = gf.load_case("cigre-mv-der-island")
+    ld, vd = case.loads, case.dispatch.v_bus
+    if "load" in kw:  # two loads on one bus would also be added in order
+        kw = {**kw, "load": ld.names[kw["load"]]}
+    ev = gf.LoadChange(0.1, **kw)
+    sysm = gf.System(case, "dvoc")
+    ns = initial_network_state(case)
+    ctx = SimpleNamespace(case=case, system=sysm, net_state=ns, refactor=False)
+    shunt, cur = ns.bus_shunt.copy(), ld.s.astype(complex).copy()
+    for _ in range(2):
+        ev.apply(ctx)
+        for j in range(len(ld)):
+            if "load" in kw and ld.names[j] != kw["load"]:
+                continue
+            sb = case.s_base_mva
+            new = ld.s[j] * kw["scale"] if "scale" in kw else complex(
+                kw["p_mw"] / sb if "p_mw" in kw else cur[j].real,
+                kw["q_mvar"] / sb if "q_mvar" in kw else cur[j].imag)
+            shunt[ld.bus[j]] += np.conj(new - cur[j]) / abs(vd[ld.bus[j]]) ** 2
+            cur[j] = new
+        assert ctx.refactor
+        assert np.array_equal(sysm.load_state, cur)
+        assert np.array_equal(ns.bus_shunt, shunt)

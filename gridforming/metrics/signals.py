@@ -73,11 +73,21 @@ def rocof(t, f_coi, t_event: float, window: float = ROCOF_WINDOW_S) -> float:
 def frequency_spread(f, active=None) -> np.ndarray:
     """max_i f_i - min_i f_i (Hz) over the active converters, (nt,) (NaN where none is active)."""
     f = _cols("f", f)
-    act = _active(active, *f.shape)
-    # members as contiguous rows: numpy reduces across rows much faster than along short rows
-    fT, aT = np.ascontiguousarray(f.T), np.ascontiguousarray(act.T)
-    hi, lo = np.where(aT, fT, -np.inf).max(axis=0), np.where(aT, fT, np.inf).min(axis=0)
-    return np.where(aT.any(axis=0), hi - lo, np.nan)
+    hi, lo, on = row_extremes(f, _active(active, *f.shape))
+    return np.where(on, hi - lo, np.nan)
+
+
+def row_extremes(f: np.ndarray, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(max, min, any) over the active entries of each row of ``f`` (nt, nc): -inf / inf / False
+    in a row with none; a NaN of an active entry propagates."""
+    if f.shape[1] < 64:  # short rows: numpy reduces across contiguous rows much faster than along
+        f, act, ax = np.ascontiguousarray(f.T), np.ascontiguousarray(act.T), 0  # short ones
+    else:
+        ax = 1
+    if act.all():
+        return f.max(axis=ax), f.min(axis=ax), np.ones(f.shape[1 - ax], bool)
+    return (np.where(act, f, -np.inf).max(axis=ax), np.where(act, f, np.inf).min(axis=ax),
+            act.any(axis=ax))
 
 
 def sync_time(t, spread, t_event: float, threshold: float = SYNC_THRESHOLD) -> float:
@@ -105,9 +115,21 @@ def relative_angles(angle, active=None) -> np.ndarray:
     sample the differences lie in (-pi, pi]."""
     a = _cols("angle", angle)
     ref = int(np.argmax(_active(active, *a.shape).sum(axis=0)))
-    d = np.pi - np.mod(np.pi - (a - a[:, [ref]]), 2 * np.pi)  # wrapped to (-pi, pi]
-    d = np.where(np.isfinite(d), d, 0.0)
-    if np.all(np.abs(np.diff(d, axis=0)) < np.pi):  # no step to unwrap: np.unwrap would add 0
+    return unwrapped_differences(a, a[:, [ref]])
+
+
+def unwrapped_differences(a: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """a - ref (rad) wrapped to (-pi, pi] (NaN to 0) and unwrapped in time (:func:`relative_angles`;
+    in place on one new array: at 1e5 converters every temporary is tens of MB)."""
+    d = np.subtract(a, ref)
+    np.subtract(np.pi, d, out=d)
+    np.mod(d, 2 * np.pi, out=d)
+    np.subtract(np.pi, d, out=d)  # pi - mod(pi - (a - ref), 2 pi)
+    d[~np.isfinite(d)] = 0.0
+    if len(d) < 2:
+        return d
+    step = np.diff(d, axis=0)
+    if not (np.abs(step, out=step) >= np.pi).any():  # no step to unwrap: np.unwrap would add 0
         return d
     return np.unwrap(d, axis=0)
 

@@ -26,7 +26,13 @@ from ._base import (
     _positive,
     _time,
 )
-from .signals import angle_spread, coi_frequency, frequency_spread
+from .signals import (
+    angle_spread,
+    coi_frequency,
+    frequency_spread,
+    row_extremes,
+    unwrapped_differences,
+)
 
 
 def _turning_points(t: np.ndarray, y: np.ndarray, h: float) -> np.ndarray:
@@ -70,6 +76,74 @@ def _oscillating(t, t0: float, W: float, name: str, y: np.ndarray, floor: float,
     return "oscillating", (f"{name} peak-to-peak {pa:.3g} {unit} over the last {Wp:.3g} s vs {pb:.3g} {unit} "
                            f"over the {Wp:.3g} s before (ratio {pa / pb:.2f} >= {need:.2f}; floor {floor:g} "
                            f"{unit}), period about {period:.3g} s")
+
+
+#: from this many P candidates on, :func:`_first_oscillating` screens them all at once
+SCREEN_MIN_COLUMNS = 64
+
+
+def _zigzag_turns(t: np.ndarray, Y: np.ndarray, h: np.ndarray):
+    """The zigzag of :func:`_turning_points` run on every column of ``Y`` (n, m) at once, with the
+    reversal ``h`` (m,): (number of turning points, time of the last, time of the one before) per
+    column (NaN where there are fewer)."""
+    n, m = Y.shape
+    cnt, last, prev = np.zeros(m, np.int64), np.full(m, np.nan), np.full(m, np.nan)
+    if n == 0:
+        return cnt, last, prev
+    d = np.zeros(m, np.int64)
+    hi, lo = Y[0].copy(), Y[0].copy()
+    khi, klo = np.zeros(m, np.int64), np.zeros(m, np.int64)
+    for k in range(1, n):
+        y = Y[k]
+        up, dn = y > hi, y < lo
+        np.copyto(hi, y, where=up), np.copyto(khi, k, where=up)
+        np.copyto(lo, y, where=dn), np.copyto(klo, k, where=dn)
+        fall = (d >= 0) & (y < hi - h)
+        rise = ~fall & (d <= 0) & (y > lo + h)
+        turn = (fall & (d > 0)) | (rise & (d < 0))
+        if turn.any():
+            np.copyto(prev, last, where=turn)
+            np.copyto(last, np.where(fall, t[khi], t[klo]), where=turn)
+            cnt += turn
+        np.copyto(d, -1, where=fall), np.copyto(lo, y, where=fall), np.copyto(klo, k, where=fall)
+        np.copyto(d, 1, where=rise), np.copyto(hi, y, where=rise), np.copyto(khi, k, where=rise)
+    return cnt, last, prev
+
+
+def _oscillation_screen(t, t0: float, W: float, Y: np.ndarray, floor: float) -> np.ndarray:
+    """Which columns of ``Y`` (nt, m) :func:`_oscillating` flags, for all of them at once (the
+    same tests, vectorized: the caller confirms the first flagged one with it, for its reason)."""
+    pp = np.ptp(Y[t >= t[-1] - W], axis=0)
+    span = (t >= t[-1] - OSC_LOOKBACK * W) & (t >= t0)
+    ts, Ys = t[span], Y[span]
+    if len(ts) > 4000:
+        ts, Ys = ts[:: len(ts) // 2000], Ys[:: len(ts) // 2000]
+    cnt, last, prev = _zigzag_turns(ts, Ys, OSC_HYSTERESIS * pp)
+    flag = np.zeros(Y.shape[1], bool)
+    cand = (pp > floor) & (cnt >= OSC_MIN_TURNS)
+    Wp = np.maximum(W, 2.0 * (last - prev))
+    cand &= ~(t[-1] - 2 * Wp < t0)
+    for wp in np.unique(Wp[cand]):  # the windows of one period at a time
+        cols = np.flatnonzero(cand & (Wp == wp))
+        a, b = t >= t[-1] - wp, (t >= t[-1] - 2 * wp) & (t < t[-1] - wp)
+        if not b.any():  # (np.ptp of nothing: let the scalar test say so)
+            flag[cols] = True
+            continue
+        pa, pb = np.ptp(Y[a][:, cols], axis=0), np.ptp(Y[b][:, cols], axis=0)
+        flag[cols] = (pa > floor) & ~(pa < OSC_RATIO ** (wp / W) * pb)
+    return flag
+
+
+def _first_oscillating(t, t0: float, W: float, P: np.ndarray, cols: np.ndarray, names):
+    """:func:`_oscillating` of the first of the P columns ``cols`` that oscillates (None if none);
+    many columns are screened at once first (:func:`_oscillation_screen`)."""
+    if len(cols) >= SCREEN_MIN_COLUMNS:
+        cols = cols[_oscillation_screen(t, t0, W, P[:, cols], OSC_FLOOR_PU)]
+    for c in cols:
+        out = _oscillating(t, t0, W, f"P of {names[c]}", P[:, c], OSC_FLOOR_PU, "pu")
+        if out:
+            return out
+    return None
 
 
 def _collapse(v, act, last, W, names):
@@ -187,9 +261,9 @@ def verdict(t, f, v, *, angle=None, P=None, s_rating=None, active=None, f_ref=No
     full = act[t >= t[-1] - OSC_LOOKBACK * W].all(axis=0) & (P is not None)
     if P is not None and full.any():  # _oscillating needs a final peak-to-peak above the floor:
         full &= np.ptp(P[t >= t[-1] - W], axis=0) > OSC_FLOOR_PU  # one vectorized pre-check
-    cands += [(f"P of {names[c]}", P[:, c], OSC_FLOOR_PU, "pu") for c in np.flatnonzero(full)]
     out = (_collapse(v, act, last, W, names) or _lost_sync(t, spread, dang, last, W, thr, False)
            or next((o for c in cands if (o := _oscillating(t, t0, W, *c))), None)
+           or (_first_oscillating(t, t0, W, P, np.flatnonzero(full), names) if P is not None else None)
            or _lost_sync(t, spread, dang, last, W, thr, True))
     if out:
         return out
@@ -206,8 +280,27 @@ def member_spreads(t, f, angle, act, f_ref=None, angle_ref=None) -> tuple:
     """(frequency spread (nt,), angle spread (nt,), number of members) over the converters and the
     reference members (grid sources): what :func:`verdict` judges synchronism on; computed once
     by a caller that needs them too (``verdict(..., spreads=...)``)."""
-    fm, am, actm = _members(t, f, angle, act, f_ref, angle_ref)
-    return frequency_spread(fm, actm), angle_spread(am, actm), fm.shape[1]
+    if angle is None or f_ref is None:
+        fm, am, actm = _members(t, f, angle, act, f_ref, angle_ref)
+        return frequency_spread(fm, actm), angle_spread(am, actm), fm.shape[1]
+    # angles given, with reference members: the same spreads as over the stacked members, block by
+    # block (at 1e5 converters a stacked copy costs more than the reductions)
+    if angle_ref is None:
+        raise InputError("angle_ref is required with f_ref when angle is given")
+    fr = _cols("f_ref", f_ref, len(t))
+    ar = _cols("angle_ref", angle_ref, len(t), fr.shape[1])
+    blocks = [(f, angle, act), (fr, ar, np.ones(fr.shape, bool))]
+    k = int(np.argmax(np.concatenate([act.sum(axis=0), np.full(fr.shape[1], len(t))])))
+    ref = angle[:, [k]] if k < f.shape[1] else ar[:, [k - f.shape[1]]]  # the member active longest
+    return (_spread(blocks, lambda b: b[0]), _spread(blocks, lambda b: unwrapped_differences(b[1], ref)),
+            f.shape[1] + fr.shape[1])
+
+
+def _spread(blocks, values) -> np.ndarray:
+    """max - min over the active entries of every block's ``values(block)`` (NaN where none is)."""
+    ext = [row_extremes(values(b), b[2]) for b in blocks]
+    hi, lo = np.maximum.reduce([e[0] for e in ext]), np.minimum.reduce([e[1] for e in ext])
+    return np.where(np.logical_or.reduce([e[2] for e in ext]), hi - lo, np.nan)
 
 
 def _members(t, f, angle, act, f_ref, angle_ref):
