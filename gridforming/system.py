@@ -82,7 +82,7 @@ def _adjoint(x, net, sa, buf):
     for k in range(nc):
         buf.h[k] = sa.scale[k] * np.conj(buf.g[k]) * sa.active[k]
     net_adjoint_fast(net.nB, net.pcc_in, net.pcc_out, net.yc, net.Lp, net.Li, net.Lx, net.Up,
-                     net.Ui, net.Ux, net.Ud, buf.h, buf.w, buf.tmp)
+                     net.Ui, net.Ux, net.Ud, net.sym, buf.h, buf.w, buf.tmp)
     for k in range(nc):
         buf.w[k] = np.conj(buf.w[k])
 
@@ -212,8 +212,10 @@ class System:
         grp_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         # state layout per (controller, mode, virtual-impedance filter): one name list per kind
         vi = inner.has_vi_filter(P) if nc else np.zeros(0, bool)
-        kinds, kind_of = np.unique(np.column_stack([codes_all, modes_all, vi]), axis=0,
-                                   return_inverse=True)
+        # unique (code, mode, vi) rows through one int64 key: np.unique(axis=0) sorts rows slowly
+        kkey = (codes_all * 16 + modes_all) * 2 + vi
+        ukk, kind_of = np.unique(kkey, return_inverse=True)
+        kinds = np.column_stack([ukk // 32, (ukk // 2) % 16, ukk % 2])
         kind_of = np.asarray(kind_of).reshape(-1)
         lay = [inner.state_names(int(md), ctl._MODULES[int(c)], bool(f)) for c, md, f in kinds]
         ns = np.array([len(lay[j][0]) for j in range(len(kinds))], np.int64)[kind_of] if nc else \

@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from gridforming.network.algebraic import AlgebraicNetwork, initial_network_state, lu_solve
+from gridforming.network.algebraic import (
+    AlgebraicNetwork,
+    initial_network_state,
+    lu_solve,
+    lu_solve_t,
+)
 from gridforming.network.sparse_lu import Symbolic, _etree, _heapsort, _row_patterns, factorize
 
 
@@ -16,13 +22,31 @@ def _solve(net, b):
     return x
 
 
-def test_factors_solve_random_network(rand_case):
+@pytest.mark.parametrize("shift_deg", [0.0, 10.0])
+def test_factors_solve_random_network(rand_case, shift_deg):
+    """A complex symmetric Y_BB is factored as L D L^T (U not stored), a phase shifter's
+    unsymmetric one as L U; both solve A x = b and A^T x = b, after a load change too."""
     case = rand_case(31, n_bus=30, n_conv=8)
-    net = AlgebraicNetwork(case, initial_network_state(case))
-    assert net.factor_method == "static-ordering LU"
+    case.branches.shift[0] = np.deg2rad(shift_deg)
+    st = initial_network_state(case)
+    net = AlgebraicNetwork(case, st)
     A = net.Ybb.toarray()
-    b = np.random.default_rng(0).normal(size=len(A)) + 0j
-    assert np.allclose(A @ _solve(net, b), b, atol=1e-11)
+    assert np.array_equal(A, A.T) == (shift_deg == 0)
+    assert net.factor_method == ("static-ordering LDL^T" if shift_deg == 0 else "static-ordering LU")
+    assert bool(net.arrays.sym) == (shift_deg == 0)
+    assert len(net.arrays.Ux) == (0 if shift_deg == 0 else len(net.arrays.Lx))
+    st2 = st.copy()
+    st2.bus_shunt[3] += 0.5 - 0.2j  # the diagonal refactorization keeps the kind of factors
+    net2 = net.with_shunts(st2)
+    assert net2 is not None and bool(net2.arrays.sym) == (shift_deg == 0)
+    rng = np.random.default_rng(0)
+    for nt in (net, net2):
+        A = nt.Ybb.toarray()
+        b = rng.normal(size=len(A)) + 1j * rng.normal(size=len(A))
+        assert np.allclose(A @ _solve(nt, b), b, atol=1e-11)
+        x = b.copy()
+        lu_solve_t(nt.arrays, x, np.zeros(len(b), complex))
+        assert np.allclose(A.T @ x, b, atol=1e-11)
 
 
 def test_heapsort_sorts_any_segment_in_place():

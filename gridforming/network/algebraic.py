@@ -40,7 +40,7 @@ NetArrays = namedtuple(
     [
         "nB", "Lp", "Li", "Lx", "Up", "Ui", "Ux", "Ud", "perm_r", "perm_c",
         "pcc_b", "pcc_s", "yc", "bs_p", "bs_i", "bs_x", "v0", "mag", "phase", "dw", "t_ref",
-        "pcc_in", "pcc_out", "bsr_perm", "bs_col", "bs_val", "ycs",
+        "pcc_in", "pcc_out", "bsr_perm", "bs_col", "bs_val", "ycs", "sym",
     ],
 )
 
@@ -104,9 +104,10 @@ class AlgebraicNetwork:
         nB = len(self.B)
         self.symbolic = None
         self.factor_method = "none"
+        self.symmetric = False
         if nB:
             L, U, Ud, perm_r, perm_c = self._factorize(case, symbolic)
-            self.nnz_lu = L.nnz + U.nnz + nB
+            self.nnz_lu = L.nnz + (L.nnz if self.symmetric else U.nnz) + nB
         else:
             L = U = sp.csc_matrix((0, 0), dtype=complex)
             Ud = np.zeros(0, complex)
@@ -118,7 +119,8 @@ class AlgebraicNetwork:
         self.arrays = NetArrays(
             nB=np.int64(nB),
             Lp=L.indptr.astype(np.int64), Li=L.indices.astype(np.int64), Lx=L.data.astype(complex),
-            Up=U.indptr.astype(np.int64), Ui=U.indices.astype(np.int64), Ux=U.data.astype(complex),
+            Up=U.indptr.astype(np.int64), Ui=U.indices.astype(np.int64),
+            Ux=np.zeros(0, complex) if self.symmetric else U.data.astype(complex),
             Ud=1.0 / np.asarray(Ud, complex),  # stored inverted: multiply, never divide, in the solves
             perm_r=perm_r, perm_c=perm_c,
             pcc_b=posB[pcc].astype(np.int64), pcc_s=posS[pcc].astype(np.int64),
@@ -140,6 +142,7 @@ class AlgebraicNetwork:
             bs_val=bs_coo.data.astype(complex),
             # y_c scaled to converter pu currents (S_base / S_rated): the fast path's output
             ycs=np.asarray(yc * case.conv_scale(), complex),
+            sym=bool(self.symmetric),
         )
 
     def with_shunts(self, state: NetworkState) -> AlgebraicNetwork | None:
@@ -174,7 +177,8 @@ class AlgebraicNetwork:
         # Y_BB = base + the diagonal changes, built only if asked for (the run needs the factors)
         new._Ybb, new._ybb_delta = None, (base, diag_pos[jb], dy[buses])
         Lx, Ux, Ud = num
-        new.arrays = self.arrays._replace(Lx=Lx, Ux=Ux, Ud=1.0 / Ud)
+        new.arrays = self.arrays._replace(Lx=Lx, Ux=self.arrays.Ux if self.symmetric else Ux,
+                                          Ud=1.0 / Ud)  # a diagonal change keeps the symmetry
         return new
 
     @property
@@ -231,8 +235,12 @@ class AlgebraicNetwork:
             Lx, Ux, Ud = num
             n = sym.n
             L = sp.csc_matrix((Lx, sym.Li, sym.Lp), shape=(n, n))
-            U = sp.csc_matrix((Ux, sym.Ui, sym.Up), shape=(n, n))
-            self.factor_method = "static-ordering LU"
+            # complex symmetric Y_BB (no phase shifter): A = L D L^T, so U = D L^T is not kept and
+            # the backward solve reads L (half the factor memory: at 1e5 buses it fits the cache)
+            self.symmetric = (A != A.T).nnz == 0
+            U = sp.csc_matrix((np.zeros(len(sym.Ui), complex) if self.symmetric else Ux, sym.Ui,
+                               sym.Up), shape=(n, n))
+            self.factor_method = "static-ordering LDL^T" if self.symmetric else "static-ordering LU"
             return L, U, Ud, sym.p, sym.p
         try:  # a small pivot: SuperLU with partial pivoting
             lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A")
@@ -322,19 +330,7 @@ def lu_solve(net, b, work):
     y = work
     for i in range(n):
         y[net.perm_r[i]] = b[i]
-    Lp, Li, Lx = net.Lp, net.Li, net.Lx
-    for j in range(n):  # forward, unit lower, column oriented
-        yj = y[j]
-        if yj != 0:
-            for p in range(Lp[j], Lp[j + 1]):
-                y[Li[p]] -= Lx[p] * yj
-    Up, Ui, Ux, Ud = net.Up, net.Ui, net.Ux, net.Ud
-    for j in range(n - 1, -1, -1):  # backward, column oriented
-        y[j] = y[j] * Ud[j]
-        yj = y[j]
-        if yj != 0:
-            for p in range(Up[j], Up[j + 1]):
-                y[Ui[p]] -= Ux[p] * yj
+    lu_tri(n, net.Lp, net.Li, net.Lx, net.Up, net.Ui, net.Ux, net.Ud, net.sym, y)
     for j in range(n):
         b[j] = y[net.perm_c[j]]
 
@@ -346,25 +342,16 @@ def lu_solve_t(net, b, work):
     z = work
     for j in range(n):
         z[net.perm_c[j]] = b[j]
-    Up, Ui, Ux, Ud = net.Up, net.Ui, net.Ux, net.Ud
-    for j in range(n):  # U^T w = z: U^T lower; column j of U is row j of U^T
-        s = z[j]
-        for p in range(Up[j], Up[j + 1]):
-            s -= Ux[p] * z[Ui[p]]
-        z[j] = s * Ud[j]
-    Lp, Li, Lx = net.Lp, net.Li, net.Lx
-    for j in range(n - 1, -1, -1):  # L^T y = w, unit upper
-        s = z[j]
-        for p in range(Lp[j], Lp[j + 1]):
-            s -= Lx[p] * z[Li[p]]
-        z[j] = s
+    lu_tri_t(n, net.Lp, net.Li, net.Lx, net.Up, net.Ui, net.Ux, net.Ud, net.sym, z)
     for i in range(n):
         b[i] = z[net.perm_r[i]]
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def lu_tri(n, Lp, Li, Lx, Up, Ui, Ux, Ud, y):
-    """Triangular solves L U z = y in place, in SuperLU's permuted space (Ud holds 1/diag).
+def lu_tri(n, Lp, Li, Lx, Up, Ui, Ux, Ud, sym, y):
+    """Triangular solves L U z = y in place, in the factors' permuted space (Ud holds 1/diag);
+    ``sym``: A = L D L^T (U = D L^T is not stored; the backward pass reads L by columns, two
+    partial sums).
 
     The kernels below take arrays one by one, not the NetArrays tuple: numba
     increments the reference count of every member of a tuple at each call
@@ -375,6 +362,18 @@ def lu_tri(n, Lp, Li, Lx, Up, Ui, Ux, Ud, y):
         if yj != 0:
             for p in range(Lp[j], Lp[j + 1]):
                 y[Li[p]] -= Lx[p] * yj
+    if sym:
+        for j in range(n - 1, -1, -1):  # x_j = z_j / d_j - sum_{i > j} L_ij x_i
+            s0, s1 = y[j] * Ud[j], 0j
+            p0, p1 = Lp[j], Lp[j + 1]
+            m = p0 + (p1 - p0) // 2 * 2
+            for p in range(p0, m, 2):
+                s0 -= Lx[p] * y[Li[p]]
+                s1 -= Lx[p + 1] * y[Li[p + 1]]
+            if m < p1:
+                s0 -= Lx[m] * y[Li[m]]
+            y[j] = s0 + s1
+        return
     for j in range(n - 1, -1, -1):
         yj = y[j] * Ud[j]
         y[j] = yj
@@ -384,8 +383,12 @@ def lu_tri(n, Lp, Li, Lx, Up, Ui, Ux, Ud, y):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def lu_tri_t(n, Lp, Li, Lx, Up, Ui, Ux, Ud, z):
-    """Triangular solves U^T L^T y = z in place, in SuperLU's permuted space."""
+def lu_tri_t(n, Lp, Li, Lx, Up, Ui, Ux, Ud, sym, z):
+    """Triangular solves U^T L^T y = z in place, in the factors' permuted space (``sym``: A^T = A,
+    the solve of :func:`lu_tri`)."""
+    if sym:
+        lu_tri(n, Lp, Li, Lx, Up, Ui, Ux, Ud, sym, z)
+        return
     for j in range(n):
         s = z[j]
         for p in range(Up[j], Up[j + 1]):
@@ -418,7 +421,7 @@ def net_currents(t, v, net, y, ic, vs):
         if jb >= 0:
             y[jb] += net.yc[k] * v[k]
     if nB > 0:
-        lu_tri(nB, net.Lp, net.Li, net.Lx, net.Up, net.Ui, net.Ux, net.Ud, y)
+        lu_tri(nB, net.Lp, net.Li, net.Lx, net.Up, net.Ui, net.Ux, net.Ud, net.sym, y)
     for k in range(nc):
         jo = net.pcc_out[k]
         if jo >= 0:
@@ -429,7 +432,7 @@ def net_currents(t, v, net, y, ic, vs):
 
 
 @nb.njit(**INTERNAL)
-def net_adjoint_fast(nB, pcc_in, pcc_out, yc, Lp, Li, Lx, Up, Ui, Ux, Ud, h, w, z):
+def net_adjoint_fast(nB, pcc_in, pcc_out, yc, Lp, Li, Lx, Up, Ui, Ux, Ud, sym, h, w, z):
     """Fast path of :func:`net_adjoint` (z: work of length nB)."""
     for j in range(nB):
         z[j] = 0j
@@ -439,7 +442,7 @@ def net_adjoint_fast(nB, pcc_in, pcc_out, yc, Lp, Li, Lx, Up, Ui, Ux, Ud, h, w, 
         if jo >= 0:
             z[jo] += yc[k] * h[k]
     if nB > 0:
-        lu_tri_t(nB, Lp, Li, Lx, Up, Ui, Ux, Ud, z)
+        lu_tri_t(nB, Lp, Li, Lx, Up, Ui, Ux, Ud, sym, z)
     for k in range(nc):
         w[k] = yc[k] * h[k]
         ji = pcc_in[k]
