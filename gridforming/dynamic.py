@@ -85,7 +85,7 @@ from .dae import CompiledForm
 from .errors import InputError
 from .network.algebraic import source_voltages
 from .results import SIGNAL_UNITS, SIGNALS
-from .signals import frequencies_to_hz, port_signals, signal_buffer
+from .signals import port_signals, signal_buffer
 from .solvers.rosenbrock import register_entry, ros_core
 
 # endpoint kinds of a series element (GROUND: the to-end of a fault element, voltage 0)
@@ -188,15 +188,15 @@ def dyn_jac_kernel_py(t, z, vals, args):
 
 
 @nb.njit(cache=True, nogil=True)
-def dyn_signals(ts, Z, args, dz, out):
-    """Per saved time: |v|, angle, P, Q, f-deviation (rad/s), |i|, H (out[:, q, k])."""
+def dyn_signals(ts, Z, args, dz, f0_hz, out):
+    """Per saved time the signal rows (:func:`.signals.port_signals`)."""
     sa, d = args
     H = np.zeros(sa.nc)
     extra = np.zeros((5, sa.nc))
     for n in range(len(ts)):
         dyn_kernel(ts[n], Z[n], dz, args)
         conv_signal_extras(Z[n][:d.nx], dz[:d.nx], sa, d.v, d.iconv, d.w, H, extra)
-        port_signals(n, d.v, d.iconv, dz, sa.off, H, extra, out)
+        port_signals(n, d.v, d.iconv, dz, sa.off, H, extra, f0_hz, out)
 
 
 LINE_DYNAMICS = ('"all"', '"none"', "a list of branch names", '{"cutoff_hz": f}')
@@ -284,6 +284,7 @@ class DynamicForm(CompiledForm):
         st = net_state if net_state is not None else system.net_state
         self.system = system
         self.net_state = st
+        self.line_dynamics = line_dynamics  # as given (a form rebuilt after an event passes it on)
         sa = system.sa._replace(active=np.asarray(st.conv_on, float).copy(),
                                 n_off=np.int64(np.sum(np.asarray(st.conv_on) == 0.0)))
         self.sa = sa
@@ -606,8 +607,7 @@ class DynamicForm(CompiledForm):
         dz = np.zeros(self.n)
         if len(ts):
             dyn_signals(np.ascontiguousarray(ts, float), np.ascontiguousarray(np.atleast_2d(Z), float),
-                        self.args, dz, out)
-        frequencies_to_hz(out, self.f0_hz)
+                        self.args, dz, float(self.f0_hz), out)
         return out
 
 

@@ -10,10 +10,12 @@ from ._jit import INTERNAL
 
 
 @nb.njit(**INTERNAL)
-def port_signals(n, v, iconv, dx, off, H, extra, out):
-    """Row n of the signals (:data:`SIGNALS` order): |v|, angle, P, Q, the outer loop's angular
-    frequency deviation (rad/s; extra[4]), |i|, H, the inner signals (|i_conv|, |i_conv| / i_max,
-    saturation, |Z_v|; extra[0..3]) and the terminal angular frequency deviation d(arg v)/dt."""
+def port_signals(n, v, iconv, dx, off, H, extra, f0_hz, out):
+    """Row n of the signals (:data:`SIGNALS` order): |v|, angle, P, Q, the outer loop's frequency
+    (extra[4]: its angular deviation, rad/s), |i|, H, the inner signals (|i_conv|, |i_conv| /
+    i_max, saturation, |Z_v|; extra[0..3]) and the terminal frequency (deviation d(arg v)/dt);
+    both frequencies absolute, f0_hz + w / (2 pi) Hz."""
+    two_pi = 2.0 * np.pi
     for k in range(len(v)):
         vk = v[k]
         ik = iconv[k]
@@ -24,12 +26,13 @@ def port_signals(n, v, iconv, dx, off, H, extra, out):
         out[n, 1, k] = np.arctan2(vk.imag, vk.real)
         out[n, 2, k] = s.real
         out[n, 3, k] = s.imag
-        out[n, 4, k] = extra[4, k]
+        out[n, 4, k] = f0_hz + extra[4, k] / two_pi
         out[n, 5, k] = abs(ik)
         out[n, 6, k] = H[k]
         for q in range(4):
             out[n, 7 + q, k] = extra[q, k]
-        out[n, 11, k] = (vk.real * dx[o + 1] - vk.imag * dx[o]) / r2 if r2 > 0 else 0.0
+        w = (vk.real * dx[o + 1] - vk.imag * dx[o]) / r2 if r2 > 0 else 0.0
+        out[n, 11, k] = f0_hz + w / two_pi
 
 
 def signal_buffer(out: np.ndarray | None, shape: tuple) -> np.ndarray:
@@ -41,12 +44,3 @@ def signal_buffer(out: np.ndarray | None, shape: tuple) -> np.ndarray:
         raise ValueError(f"signals: out must be a C-contiguous float64 array of shape {shape}, got "
                          f"{out.dtype} {out.shape}")
     return out
-
-
-def frequencies_to_hz(out: np.ndarray, f0_hz: float) -> None:
-    """The angular-frequency deviations (rad/s) of ``f`` and ``f_meas`` (signal rows 4 and 11) to
-    absolute frequencies in Hz, in place (f0 + w / (2 pi), the same rounding as out of place)."""
-    for q in (4, 11):
-        row = out[:, q, :]
-        np.divide(row, 2 * np.pi, out=row)
-        np.add(f0_hz, row, out=row)

@@ -44,7 +44,7 @@ from .converter import (
 from .errors import InputError
 from .network.algebraic import AlgebraicNetwork, NetworkState, net_adjoint_fast, net_currents
 from .results import SIGNAL_UNITS, SIGNALS
-from .signals import frequencies_to_hz, port_signals, signal_buffer
+from .signals import port_signals, signal_buffer
 from .solvers.dopri5 import dopri5_core, register_entry
 
 SysArrays = namedtuple(
@@ -149,9 +149,9 @@ def system_blocks(t, x, net, sa, buf, Fv, Fi, Fw, Gv, Gi):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _signals_loop(kernel, extras, ts, X, args, dx, out):
-    """Per saved time: |v|, angle, P, Q, f-deviation (rad/s), |i|, H (out[:, q, k]); the ports and
-    dx from the run's own right-hand-side kernel (called; one cached entry per kernel)."""
+def _signals_loop(kernel, extras, ts, X, args, dx, f0_hz, out):
+    """Per saved time the signal rows (:func:`.signals.port_signals`); the ports and dx from the
+    run's own right-hand-side kernel (called; one cached entry per kernel)."""
     net, sa, buf = args
     H = np.zeros(sa.nc)
     extra = np.zeros((5, sa.nc))
@@ -159,18 +159,18 @@ def _signals_loop(kernel, extras, ts, X, args, dx, out):
         x = X[n]
         kernel(ts[n], x, dx, args)
         extras(x, dx, sa, buf.v, buf.iconv, buf.w, H, extra)
-        port_signals(n, buf.v, buf.iconv, dx, sa.off, H, extra, out)
+        port_signals(n, buf.v, buf.iconv, dx, sa.off, H, extra, f0_hz, out)
 
 
 @nb.njit(cache=True, nogil=True)
-def signals_local(ts, X, args, dx, out):
+def signals_local(ts, X, args, dx, f0_hz, out):
     """Signals of a system of ideal converters (every converter's mode M_IDEAL)."""
-    _signals_loop(rhs_kernel, ideal_signal_extras, ts, X, args, dx, out)
+    _signals_loop(rhs_kernel, ideal_signal_extras, ts, X, args, dx, f0_hz, out)
 
 
 @nb.njit(cache=True, nogil=True)
-def signals_comp(ts, X, args, dx, out):
-    _signals_loop(rhs_kernel_comp, conv_signal_extras, ts, X, args, dx, out)
+def signals_comp(ts, X, args, dx, f0_hz, out):
+    _signals_loop(rhs_kernel_comp, conv_signal_extras, ts, X, args, dx, f0_hz, out)
 
 
 def _real_block(c: complex) -> np.ndarray:
@@ -558,8 +558,8 @@ class System:
         if len(ts):
             kernel, args = self.kernel
             entry = signals_comp if kernel is rhs_kernel_comp else signals_local
-            entry(np.ascontiguousarray(ts, float), np.ascontiguousarray(X, float), args, dx, out)
-        frequencies_to_hz(out, self.case.f0_hz)
+            entry(np.ascontiguousarray(ts, float), np.ascontiguousarray(X, float), args, dx,
+                  float(self.case.f0_hz), out)
         return out
 
 

@@ -13,9 +13,9 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from _bench_stiff_scenario import make_system, scenario_events
+from _bench_stiff_scenario import dynamic_form, make_system, scenario_events
 
-from gridforming.dynamic import DynamicForm, dyn_jac_kernel_py, dyn_kernel_py
+from gridforming.dynamic import dyn_jac_kernel_py, dyn_kernel_py
 from gridforming.events import EventContext
 from gridforming.network.sparse_lu import _numeric
 from gridforming.solvers._lu import PIVOT_TOL, Structure, _build_w, _lu_solve
@@ -88,13 +88,13 @@ def _step_vector_ops(x, f0, K, fu, ft, mass, u, r, xn, err, tab, h, rtol, atol, 
 def kernel_profile(case, args, bus) -> dict:
     """Per-call times of Rodas4's parts on the fault-on form at a perturbed fault-on state."""
     system = make_system(case, args)
-    form = DynamicForm(system, fault_buses=[bus])
+    form = dynamic_form(system, args, [bus])
     z = form.initial_state(system.x0)
     ctx = EventContext(system, z[: system.nx], args.t_fault)
     scenario_events(args, bus)[0].expand()[0].apply(ctx)
     system.set_params(ctx.P)
     system.set_network(ctx.net_state)
-    form = DynamicForm(system, fault_buses=[bus])
+    form = dynamic_form(system, args, [bus])
     z = z + 1e-3 * np.random.default_rng(3).standard_normal(form.n)
     indptr, indices, n = form.pattern
     t0 = time.perf_counter()

@@ -49,6 +49,18 @@ def scenario_params(args) -> dict:
     return {"limiter": args.limiter}
 
 
+def line_dynamics(args):
+    """The dynamic network's ``line_dynamics`` of ``--line-dynamics`` (all, none, cutoff:HZ)."""
+    from gridforming.cli import _line_dynamics
+
+    return _line_dynamics(args.line_dynamics)
+
+
+def dynamic_form(system, args, fault_buses):
+    """The benchmark's DynamicForm (its faults and line dynamics)."""
+    return gf_dynamic.DynamicForm(system, fault_buses=fault_buses, line_dynamics=line_dynamics(args))
+
+
 def make_system(case, args):
     return gf.System(case, args.controller, scenario_params(args), fidelity="lc")
 
@@ -190,6 +202,7 @@ def run_rodas(case, args, bus, rtol, atol, method: str = "rodas4") -> dict:
         try:
             run = gf.simulate(case, args.controller, scenario_params(args), t_end=args.t_end,
                               events=events, network="dynamic", solver=solver, fidelity="lc",
+                              line_dynamics=line_dynamics(args),
                               rtol=rtol, atol=atol, dt_out=args.dt_out, progress=False,
                               solver_options=opts)
         except SimulationError as exc:

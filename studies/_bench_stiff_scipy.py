@@ -13,7 +13,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from _bench_stiff_scenario import make_system, output_grid, scenario_events
+from _bench_stiff_scenario import dynamic_form, make_system, output_grid, scenario_events
 from scipy.integrate import BDF, Radau
 from scipy.integrate._ivp import bdf as _scipy_bdf
 from scipy.integrate._ivp import radau as _scipy_radau
@@ -255,7 +255,7 @@ def apply_events_at(system, form, z, pending, tn):
         system.set_network(ctx.net_state)
     elif changed:
         system.update_sources(ctx.net_state)
-    form = DynamicForm(system, fault_buses=form.fault_buses)
+    form = DynamicForm(system, fault_buses=form.fault_buses, line_dynamics=form.line_dynamics)
     if changed:
         z = form.consistent(tn, z)
     return form, z, rest
@@ -267,7 +267,7 @@ def drive(case, args, bus, method: str, rtol, atol, budget_s=np.inf) -> dict:
     deadline = t_start + budget_s
     events = scenario_events(args, bus)
     system = make_system(case, args)
-    form = DynamicForm(system, fault_buses=[bus])
+    form = dynamic_form(system, args, [bus])
     z = form.initial_state(system.x0)
     sig0 = form.signals(np.zeros(1), z[None, :])[0]
     grid = output_grid(args, events, form.n)

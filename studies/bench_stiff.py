@@ -113,7 +113,6 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from gridforming import inner  # noqa: E402
-from gridforming.dynamic import DynamicForm  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # studies/, also when this file is loaded by path
 import _bench_common as bc  # noqa: E402
@@ -125,6 +124,7 @@ from _bench_stiff_scenario import (  # noqa: E402
     Observables,
     build_case,
     central_bus,
+    dynamic_form,
     make_system,
     recovered,
     run_rodas,
@@ -182,6 +182,10 @@ def parse_args(argv=None):
     p.add_argument("--seed", type=int, default=0, help="mesh seed")
     p.add_argument("--c-nf-per-km", type=float, default=273.0,
                    help="cable capacitance (nF/km; 0 = mesh's default without charging: a DAE)")
+    p.add_argument("--line-dynamics", default="all",
+                   help="the dynamic network's line dynamics: all (default), none or cutoff:HZ (a branch "
+                        "whose own LC resonance lies above HZ is quasi-static); targets: all: N = 1000 "
+                        ">= 10x scipy; otherwise N = 10000 <= 20 s per simulated s")
     p.add_argument("--t-end", type=float, default=None, help="simulated time, s (default 1, --quick 0.5)")
     p.add_argument("--t-fault", type=float, default=0.2, help="fault time, s")
     p.add_argument("--fault-duration", type=float, default=0.15, help="fault duration, s")
@@ -283,7 +287,7 @@ def main(argv=None) -> int:
         t_case = time.perf_counter() - t0
         bus = args.fault_bus or central_bus(case)
         system = make_system(case, args)
-        form = DynamicForm(system, fault_buses=[bus])
+        form = dynamic_form(system, args, [bus])
         obs = Observables(system)
         names = form.names
         block = {"N": n, "states": form.n, "nx": form.nx, "elements": form.n_elements,
