@@ -148,10 +148,10 @@ def instrumented(probe: Probe):
                 probe.factor += time.perf_counter() - t0
                 probe.n_factor += 1
 
-        def signals(self, ts, X):
+        def signals(self, ts, X, out=None):
             t0 = time.perf_counter()
             try:
-                return super().signals(ts, X)
+                return super().signals(ts, X, out)
             finally:
                 probe.signals += time.perf_counter() - t0
 
