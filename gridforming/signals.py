@@ -3,6 +3,9 @@ algebraic forms (:mod:`.system`) and the dynamic network (:mod:`.dynamic`)."""
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numba as nb
 import numpy as np
 
@@ -44,3 +47,42 @@ def signal_buffer(out: np.ndarray | None, shape: tuple) -> np.ndarray:
         raise ValueError(f"signals: out must be a C-contiguous float64 array of shape {shape}, got "
                          f"{out.dtype} {out.shape}")
     return out
+
+
+def _threads_from_env() -> int:
+    text = os.environ.get("GRIDFORMING_SIGNAL_THREADS", "").strip()
+    if not text:
+        return min(2, os.cpu_count() or 1)
+    if not text.isdigit() or int(text) < 1:
+        raise ValueError(f"GRIDFORMING_SIGNAL_THREADS must be a whole number >= 1, got {text!r}")
+    return int(text)
+
+
+#: threads of one large signal evaluation (:func:`evaluate`; any count gives the same bits): the
+#: environment's GRIDFORMING_SIGNAL_THREADS (a fleet's workers get 1), else up to 2
+SIGNAL_THREADS = _threads_from_env()
+#: samples x converters from which a signal evaluation is split over the threads
+PARALLEL_MIN = 200_000
+
+
+def evaluate(entry, ts: np.ndarray, X: np.ndarray, args: tuple, nx: int, f0_hz: float,
+             out: np.ndarray, private, threads: int | None = None) -> None:
+    """``entry(ts, X, args, dx, f0_hz, out)`` (a compiled signal loop that releases the GIL) over
+    all samples; a large call is cut into contiguous blocks of samples, one per thread
+    (``threads``, default :data:`SIGNAL_THREADS`), each with its own scratch ``private(args)``.
+    Every sample's row is computed from its own state alone by the same code, so the result is
+    bit-identical for any thread count."""
+    nt = len(ts)
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+        raise ValueError(f"signals: threads must be a whole number >= 1, got {threads!r}")
+    k = SIGNAL_THREADS if threads is None else threads
+    k = min(k, nt) if nt * out.shape[2] >= PARALLEL_MIN or threads is not None else 1
+    if k <= 1:
+        entry(ts, X, args, np.zeros(nx), f0_hz, out)
+        return
+    cuts = np.linspace(0, nt, k + 1).astype(np.int64)
+    with ThreadPoolExecutor(k) as pool:
+        jobs = [pool.submit(entry, ts[a:b], X[a:b], args if j == 0 else private(args), np.zeros(nx),
+                            f0_hz, out[a:b]) for j, (a, b) in enumerate(zip(cuts[:-1], cuts[1:]))]
+        for job in jobs:
+            job.result()

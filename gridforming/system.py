@@ -44,6 +44,7 @@ from .converter import (
 from .errors import InputError
 from .network.algebraic import AlgebraicNetwork, NetworkState, net_adjoint_fast, net_currents
 from .results import SIGNAL_UNITS, SIGNALS
+from .signals import evaluate as evaluate_signals
 from .signals import port_signals, signal_buffer
 from .solvers.dopri5 import dopri5_core, register_entry
 
@@ -171,6 +172,14 @@ def signals_local(ts, X, args, dx, f0_hz, out):
 @nb.njit(cache=True, nogil=True)
 def signals_comp(ts, X, args, dx, f0_hz, out):
     _signals_loop(rhs_kernel_comp, conv_signal_extras, ts, X, args, dx, f0_hz, out)
+
+
+def _private(args: tuple) -> tuple:
+    """(net, sa, buf) with this thread's own buffers and converter scratch (a signal block)."""
+    net, sa, buf = args
+    scratch_fields = ("vo", "To", "Toi", "dxo", "Jxx", "Jxi")
+    return (net, sa._replace(**{f: np.zeros_like(getattr(sa, f)) for f in scratch_fields}),
+            Buf(*(np.zeros_like(a) for a in buf)))
 
 
 def _real_block(c: complex) -> np.ndarray:
@@ -549,17 +558,18 @@ class System:
     SIGNALS = SIGNALS
     SIGNAL_UNITS = SIGNAL_UNITS
 
-    def signals(self, ts: np.ndarray, X: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    def signals(self, ts: np.ndarray, X: np.ndarray, out: np.ndarray | None = None,
+                threads: int | None = None) -> np.ndarray:
         """Signals (nt, len(SIGNALS), nc) in converter pu; ``f`` is the absolute frequency in Hz.
         ``out``: a C-contiguous float array of that shape to fill (e.g. the run's own trace rows:
-        no second buffer and copy); a new one by default."""
+        no second buffer and copy); a new one by default.  ``threads``: of a large evaluation
+        (:func:`.signals.evaluate`; the same bits for any count)."""
         out = signal_buffer(out, (len(ts), len(self.SIGNALS), int(self.sa.nc)))
-        dx = np.zeros(self.nx)
         if len(ts):
             kernel, args = self.kernel
             entry = signals_comp if kernel is rhs_kernel_comp else signals_local
-            entry(np.ascontiguousarray(ts, float), np.ascontiguousarray(X, float), args, dx,
-                  float(self.case.f0_hz), out)
+            evaluate_signals(entry, np.ascontiguousarray(ts, float), np.ascontiguousarray(X, float),
+                             args, self.nx, float(self.case.f0_hz), out, _private, threads)
         return out
 
 

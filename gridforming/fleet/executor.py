@@ -33,7 +33,7 @@ from .spec import load_spec
 from .store import FleetStore
 
 THREAD_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-              "MKL_NUM_THREADS": "1"}
+              "MKL_NUM_THREADS": "1", "GRIDFORMING_SIGNAL_THREADS": "1"}
 # Dask config for the local cluster: no malloc trimming forced on the workers (module docstring)
 LOCAL_CLUSTER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 # not inherited by the local cluster's workers, even when set in this process: Dask's nannies
