@@ -106,3 +106,20 @@ def test_row_extremes_of_wide_and_narrow_arrays_agree_with_a_plain_loop():
                 sel = f[k][a[k]]
                 assert on[k] == bool(len(sel))
                 assert (hi[k], lo[k]) == ((sel.max(), sel.min()) if len(sel) else (-np.inf, np.inf))
+
+
+@pytest.mark.parametrize("shape", [(50, 3), (30, 1000), (7, 20000)])
+def test_coi_frequency_of_all_active_converters_equals_the_masked_weighted_mean(shape):
+    """The all-active shortcut gives the bits of the general masked formula sum S f / sum S."""
+    rng = np.random.default_rng(shape[1])
+    f = 50 + rng.standard_normal(shape)
+    s = rng.uniform(0.1, 10, shape[1])
+    w = np.where(np.ones(shape, bool), s[None, :], 0.0)
+    ref = np.where(w > 0, w * f, 0.0).sum(axis=1) / w.sum(axis=1)
+    assert np.array_equal(m.coi_frequency(f, s), ref)
+    assert np.allclose(ref, (f * s).sum(axis=1) / s.sum(), rtol=1e-14)
+    act = np.ones(shape, bool)
+    act[1, 0] = False  # the masked path: converter 0 left out of row 1
+    got = m.coi_frequency(f, s, act)
+    assert got[1] == pytest.approx((f[1, 1:] * s[1:]).sum() / s[1:].sum(), rel=1e-13)
+    assert np.array_equal(got[2:], ref[2:])

@@ -29,7 +29,11 @@ def coi_frequency(f, s_rating, active=None) -> np.ndarray:
     s = np.asarray(s_rating, float).reshape(-1)
     if s.shape != (f.shape[1],) or not np.all(s > 0):
         raise InputError(f"s_rating must be {f.shape[1]} positive ratings (MVA), got {s_rating}")
-    w = np.where(_active(active, *f.shape), s[None, :], 0.0)
+    act = _active(active, *f.shape)
+    if act.all():  # the same products and row sums without the masked copies (large systems)
+        den = np.broadcast_to(s, f.shape).sum(axis=1)
+        return np.multiply(f, s[None, :]).sum(axis=1) / den
+    w = np.where(act, s[None, :], 0.0)
     den = w.sum(axis=1)
     return np.where(den > 0, np.where(w > 0, w * f, 0.0).sum(axis=1) / np.where(den > 0, den, 1), np.nan)
 
