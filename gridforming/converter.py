@@ -166,6 +166,14 @@ def conv_rhs_py(x, dx, sa, v, i, w):
     conv_rhs(x, dx, sa, v, i, w)
 
 
+SCRATCH_FIELDS = ("vo", "To", "Toi", "dxo", "Jxx", "Jxi")
+
+
+def private_scratch(sa):
+    """``sa`` with its own zeroed work arrays (:func:`scratch`), for a second thread."""
+    return sa._replace(**{f: np.zeros_like(getattr(sa, f)) for f in SCRATCH_FIELDS})
+
+
 def scratch(nc: int, nx: int, ns_max: int, no_max: int) -> dict:
     """Work arrays of the compiled converter functions (fields of SysArrays)."""
     return {"vo": np.zeros(nc, complex), "To": np.zeros((nc, no_max, no_max)),

@@ -80,11 +80,12 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ._jit import INTERNAL
-from .converter import conv_blocks, conv_rhs, conv_signal_extras
+from .converter import conv_blocks, conv_rhs, conv_signal_extras, private_scratch
 from .dae import CompiledForm
 from .errors import InputError
 from .network.algebraic import source_voltages
 from .results import SIGNAL_UNITS, SIGNALS
+from .signals import evaluate as evaluate_signals
 from .signals import port_signals, signal_buffer
 from .solvers.rosenbrock import register_entry, ros_core
 
@@ -197,6 +198,13 @@ def dyn_signals(ts, Z, args, dz, f0_hz, out):
         dyn_kernel(ts[n], Z[n], dz, args)
         conv_signal_extras(Z[n][:d.nx], dz[:d.nx], sa, d.v, d.iconv, d.w, H, extra)
         port_signals(n, d.v, d.iconv, dz, sa.off, H, extra, f0_hz, out)
+
+
+def _private(args: tuple) -> tuple:
+    """(sa, d) with this thread's own work arrays (a block of signal samples)."""
+    sa, d = args
+    work = ("v", "iconv", "w", "vs", "ie", "V", "Fv", "Fi", "Fw", "Gv", "Gi")
+    return private_scratch(sa), d._replace(**{f: np.zeros_like(getattr(d, f)) for f in work})
 
 
 LINE_DYNAMICS = ('"all"', '"none"', "a list of branch names", '{"cutoff_hz": f}')
@@ -600,14 +608,15 @@ class DynamicForm(CompiledForm):
         e = Z[..., self.nx:self.nx + 2 * self.n_elements]
         return e[..., 0::2] + 1j * e[..., 1::2]
 
-    def signals(self, ts: np.ndarray, Z: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Signals (nt, len(SIGNALS), nc) as :meth:`System.signals` (``out`` likewise), i from
-        the coupling-current states."""
+    def signals(self, ts: np.ndarray, Z: np.ndarray, out: np.ndarray | None = None,
+                threads: int | None = None) -> np.ndarray:
+        """Signals (nt, len(SIGNALS), nc) as :meth:`System.signals` (``out`` and ``threads``
+        likewise), i from the coupling-current states."""
         out = signal_buffer(out, (len(ts), len(self.SIGNALS), int(self.sa.nc)))
-        dz = np.zeros(self.n)
         if len(ts):
-            dyn_signals(np.ascontiguousarray(ts, float), np.ascontiguousarray(np.atleast_2d(Z), float),
-                        self.args, dz, float(self.f0_hz), out)
+            evaluate_signals(dyn_signals, np.ascontiguousarray(ts, float),
+                             np.ascontiguousarray(np.atleast_2d(Z), float), self.args, self.n,
+                             float(self.f0_hz), out, _private, threads)
         return out
 
 

@@ -39,6 +39,7 @@ from .converter import (
     conv_rhs_py,
     conv_signal_extras,
     ideal_signal_extras,
+    private_scratch,
     scratch,
 )
 from .errors import InputError
@@ -177,9 +178,7 @@ def signals_comp(ts, X, args, dx, f0_hz, out):
 def _private(args: tuple) -> tuple:
     """(net, sa, buf) with this thread's own buffers and converter scratch (a signal block)."""
     net, sa, buf = args
-    scratch_fields = ("vo", "To", "Toi", "dxo", "Jxx", "Jxi")
-    return (net, sa._replace(**{f: np.zeros_like(getattr(sa, f)) for f in scratch_fields}),
-            Buf(*(np.zeros_like(a) for a in buf)))
+    return net, private_scratch(sa), Buf(*(np.zeros_like(a) for a in buf))
 
 
 def _real_block(c: complex) -> np.ndarray:

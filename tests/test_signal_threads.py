@@ -79,3 +79,19 @@ def test_fleet_workers_evaluate_signals_on_one_thread():
     res = subprocess.run([sys.executable, "-c", "import gridforming.signals as s; print(s.SIGNAL_THREADS)"],
                          env=env, capture_output=True, text=True)
     assert res.stdout.strip() == "1"
+
+
+def test_the_dynamic_network_signals_on_threads_are_the_single_thread_signals():
+    from gridforming.dynamic import DynamicForm
+
+    case = gf.load_case("mesh", n=10, seed=0, c_nf_per_km=273.0)
+    system = gf.System(case, "dvoc", fidelity="lc")
+    form = DynamicForm(system)
+    z0 = form.initial_state(system.x0)
+    rng = np.random.default_rng(4)
+    Z = z0[None] * (1 + 1e-2 * rng.standard_normal((17, form.n)))
+    ts = np.linspace(0, 0.1, 17)
+    ref = form.signals(ts, Z, threads=1)
+    assert np.ptp(ref[:, 2]) > 0
+    for k in (2, 5):
+        assert np.array_equal(form.signals(ts, Z, threads=k), ref, equal_nan=True)
