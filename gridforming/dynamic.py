@@ -80,7 +80,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ._jit import INTERNAL
-from .converter import conv_blocks, conv_rhs, conv_signal_extras, private_scratch
+from .converter import conv_blocks, conv_rhs, conv_signal_extras, fresh_zeros, private_scratch
 from .dae import CompiledForm
 from .errors import InputError
 from .network.algebraic import source_voltages
@@ -204,7 +204,7 @@ def _private(args: tuple) -> tuple:
     """(sa, d) with this thread's own work arrays (a block of signal samples)."""
     sa, d = args
     work = ("v", "iconv", "w", "vs", "ie", "V", "Fv", "Fi", "Fw", "Gv", "Gi")
-    return private_scratch(sa), d._replace(**{f: np.zeros_like(getattr(d, f)) for f in work})
+    return private_scratch(sa), d._replace(**{f: fresh_zeros(getattr(d, f)) for f in work})
 
 
 LINE_DYNAMICS = ('"all"', '"none"', "a list of branch names", '{"cutoff_hz": f}')

@@ -38,6 +38,7 @@ from .converter import (
     conv_rhs,
     conv_rhs_py,
     conv_signal_extras,
+    fresh_zeros,
     ideal_signal_extras,
     private_scratch,
     scratch,
@@ -178,7 +179,7 @@ def signals_comp(ts, X, args, dx, f0_hz, out):
 def _private(args: tuple) -> tuple:
     """(net, sa, buf) with this thread's own buffers and converter scratch (a signal block)."""
     net, sa, buf = args
-    return net, private_scratch(sa), Buf(*(np.zeros_like(a) for a in buf))
+    return net, private_scratch(sa), Buf(*(fresh_zeros(a) for a in buf))
 
 
 def _real_block(c: complex) -> np.ndarray:
