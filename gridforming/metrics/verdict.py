@@ -95,19 +95,23 @@ def _zigzag_turns(t: np.ndarray, Y: np.ndarray, h: np.ndarray):
     khi, klo = np.zeros(m, np.int64), np.zeros(m, np.int64)
     for k in range(1, n):
         y = Y[k]
-        up, dn = y > hi, y < lo
-        np.copyto(hi, y, where=up), np.copyto(khi, k, where=up)
-        np.copyto(lo, y, where=dn), np.copyto(klo, k, where=dn)
+        _put((hi, khi), (y, k), y > hi)  # a new extreme (as the scalar zigzag, before reversing)
+        _put((lo, klo), (y, k), y < lo)
         fall = (d >= 0) & (y < hi - h)
         rise = ~fall & (d <= 0) & (y > lo + h)
         turn = (fall & (d > 0)) | (rise & (d < 0))
         if turn.any():
-            np.copyto(prev, last, where=turn)
-            np.copyto(last, np.where(fall, t[khi], t[klo]), where=turn)
+            _put((prev, last), (last, np.where(fall, t[khi], t[klo])), turn)
             cnt += turn
-        np.copyto(d, -1, where=fall), np.copyto(lo, y, where=fall), np.copyto(klo, k, where=fall)
-        np.copyto(d, 1, where=rise), np.copyto(hi, y, where=rise), np.copyto(khi, k, where=rise)
+        _put((d, lo, klo), (-1, y, k), fall)
+        _put((d, hi, khi), (1, y, k), rise)
     return cnt, last, prev
+
+
+def _put(targets, values, where) -> None:
+    """targets[j][where] = values[j], in order (np.copyto; a value may be a scalar)."""
+    for a, v in zip(targets, values):
+        np.copyto(a, v, where=where)
 
 
 def _oscillation_screen(t, t0: float, W: float, Y: np.ndarray, floor: float) -> np.ndarray:
