@@ -41,8 +41,13 @@ def assignment(case: Case, controller, fidelity) -> tuple[list[str], list[str], 
         if f not in inner.FIDELITIES:
             raise InputError(f'converter "{names[k]}": fidelity must be one of '
                              f'{list(inner.FIDELITIES)}, got {f!r}')
-    mods = [ctl.get(a) for a in assign]
-    return assign, fids, mods
+    return assign, fids, _modules(assign)
+
+
+def _modules(assign: list[str]) -> list:
+    """The controller module of each converter (one registry lookup per distinct name)."""
+    of = {a: ctl.get(a) for a in dict.fromkeys(assign)}
+    return [of[a] for a in assign]
 
 
 def check_names(case: Case, mods: list, params: dict, converter_params: dict) -> None:
@@ -77,7 +82,7 @@ def param_rows(case: Case, assign: list[str], fids: list[str], params: dict,
     set-points a user did not give."""
     names = case.converters.names
     nc = case.n_conv
-    mods = [ctl.get(a) for a in assign]
+    mods = _modules(assign)
     check_names(case, mods, params, converter_params)
     scale = case.conv_scale()
     disp = case.dispatch
@@ -85,9 +90,12 @@ def param_rows(case: Case, assign: list[str], fids: list[str], params: dict,
     modes = np.zeros(nc, np.int64)
     adj = False
     groups: dict = {}
-    for k in range(nc):
-        key = (assign[k], fids[k], names[k] if names[k] in converter_params else None)
-        groups.setdefault(key, []).append(k)
+    if nc and not converter_params and len(set(assign)) == 1 and len(set(fids)) == 1:
+        groups[(assign[0], fids[0], None)] = list(range(nc))  # one group: no loop (1e5 converters)
+    else:
+        for k in range(nc):
+            key = (assign[k], fids[k], names[k] if names[k] in converter_params else None)
+            groups.setdefault(key, []).append(k)
     for (cname, fid, override), ks in groups.items():
         m = ctl.get(cname)
         idx = np.asarray(ks, dtype=np.int64)
