@@ -166,9 +166,6 @@ def conv_rhs_py(x, dx, sa, v, i, w):
     conv_rhs(x, dx, sa, v, i, w)
 
 
-SCRATCH_FIELDS = ("vo", "To", "Toi", "dxo", "Jxx", "Jxi")
-
-
 def fresh_zeros(a: np.ndarray) -> np.ndarray:
     """A zero array like ``a`` whose pages are only touched when written (np.zeros_like fills)."""
     return np.zeros(a.shape, a.dtype)
@@ -176,7 +173,7 @@ def fresh_zeros(a: np.ndarray) -> np.ndarray:
 
 def private_scratch(sa):
     """``sa`` with its own zeroed work arrays (:func:`scratch`), for a second thread."""
-    return sa._replace(**{f: fresh_zeros(getattr(sa, f)) for f in SCRATCH_FIELDS})
+    return sa._replace(**{f: fresh_zeros(getattr(sa, f)) for f in scratch(0, 0, 1, 1)})
 
 
 def scratch(nc: int, nx: int, ns_max: int, no_max: int) -> dict:

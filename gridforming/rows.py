@@ -90,12 +90,9 @@ def param_rows(case: Case, assign: list[str], fids: list[str], params: dict,
     modes = np.zeros(nc, np.int64)
     adj = False
     groups: dict = {}
-    if nc and not converter_params and len(set(assign)) == 1 and len(set(fids)) == 1:
-        groups[(assign[0], fids[0], None)] = list(range(nc))  # one group: no loop (1e5 converters)
-    else:
-        for k in range(nc):
-            key = (assign[k], fids[k], names[k] if names[k] in converter_params else None)
-            groups.setdefault(key, []).append(k)
+    override = [n if n in converter_params else None for n in names] if converter_params else [None] * nc
+    for k, key in enumerate(zip(assign, fids, override)):
+        groups.setdefault(key, []).append(k)
     for (cname, fid, override), ks in groups.items():
         m = ctl.get(cname)
         idx = np.asarray(ks, dtype=np.int64)
