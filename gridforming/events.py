@@ -24,12 +24,21 @@ records (``FaultShunt``: the fault admittance on, then off; a generic ``bus_shun
 
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
 from . import controllers as ctl
 from .errors import InputError
+
+
+_PLAIN = (bool, int, float, complex, str)  # field values to_dict keeps as they are
+
+
+@functools.cache
+def _field_names(cls) -> tuple[str, ...]:
+    return tuple(f.name for f in fields(cls))
 
 
 class EventContext:
@@ -44,8 +53,20 @@ class EventContext:
         self.x = x
         self.t = t
         self.net_state = system.net_state.copy()
-        self.P = system.P.copy()
+        self._P = None
         self.refactor = False
+
+    @property
+    def P(self) -> np.ndarray:
+        """The parameter rows the events may change (the system's, copied at first use)."""
+        if self._P is None:
+            self._P = self.system.P.copy()
+        return self._P
+
+    def new_params(self) -> np.ndarray | None:
+        """The parameter rows after the events, or None when no event changed them."""
+        P = self._P
+        return None if P is None or np.array_equal(P, self.system.P) else P
 
     def _src(self, source):
         if len(self.case.sources) == 0:
@@ -69,7 +90,13 @@ class Event:
         """Validate element names against the case (raises InputError)."""
 
     def to_dict(self) -> dict:
-        return {"kind": self.kind, **asdict(self)}
+        d = {"kind": self.kind}
+        for name in _field_names(type(self)):
+            v = getattr(self, name)
+            if v is not None and type(v) not in _PLAIN:
+                return {"kind": self.kind, **asdict(self)}  # nested values: asdict's deep copy
+            d[name] = v
+        return d
 
     def describe(self) -> str:
         body = ", ".join(f"{f.name}={getattr(self, f.name)}" for f in fields(self)
@@ -260,7 +287,11 @@ class LoadChange(Event):
     def apply(self, ctx):
         case = ctx.case
         ld = case.loads
-        idx = np.arange(len(ld)) if self.load is None else np.array([case.load_index(self.load)])
+        if self.load is None:
+            idx, b, mag2 = _all_loads(case)
+        else:
+            idx = np.array([case.load_index(self.load)])
+            b, mag2 = _load_v2(case, idx)
         cur = ctx.system.load_state
         s_old = cur[idx]
         if self.scale is not None:
@@ -271,14 +302,30 @@ class LoadChange(Event):
                 s_new.real = self.p_mw / case.s_base_mva
             if self.q_mvar is not None:
                 s_new.imag = self.q_mvar / case.s_base_mva
-        b = ld.bus[idx]
-        v = case.dispatch.v_bus[b]
-        # |v|^2 rounded as abs(v) ** 2 of one load at a time (hypot, pow), added in load order
-        # (np.add.at is unbuffered): bit-identical to the load-by-load update
-        mag2 = np.power(np.hypot(v.real, v.imag), np.full(len(b), 2.0))
+        # added in load order (np.add.at is unbuffered): bit-identical to the load-by-load update
         np.add.at(ctx.net_state.bus_shunt, b, np.conj(s_new - s_old) / mag2)
         cur[idx] = s_new
         ctx.refactor = True
+
+
+def _load_v2(case, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The buses of loads ``idx`` and |v|^2 there at the dispatch, rounded as abs(v) ** 2 of one
+    load at a time (hypot, pow)."""
+    b = case.loads.bus[idx]
+    v = case.dispatch.v_bus[b]
+    return b, np.power(np.hypot(v.real, v.imag), np.full(len(b), 2.0))
+
+
+def _all_loads(case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(every load's index, bus, |v|^2), kept on the case while its loads and dispatch stay."""
+    hit = case.__dict__.get("_all_loads")
+    if hit is None or hit[0] is not case.loads or hit[1] is not case.dispatch:
+        idx = np.arange(len(case.loads))
+        hit = (case.loads, case.dispatch, idx, *_load_v2(case, idx))
+        for a in hit[2:]:
+            a.setflags(write=False)
+        case.__dict__["_all_loads"] = hit
+    return hit[2:]
 
 
 @dataclass(frozen=True)

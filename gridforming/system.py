@@ -301,10 +301,13 @@ class System:
         old = getattr(self, "net", None)
         fast = old.with_shunts(state) if old is not None else None
         self.net = fast or self._built(state, old)
-        active = np.asarray(state.conv_on, float).copy()
-        self.sa = self.sa._replace(active=active, n_off=np.int64(np.sum(active == 0.0)))
-        a = self.net.arrays
-        self.buf = _buffers(int(self.sa.nc), int(a.nB), len(a.v0))
+        if not (state.conv_on == self.sa.active).all():  # else: the same rows object
+            active = np.asarray(state.conv_on, float).copy()
+            self.sa = self.sa._replace(active=active, n_off=np.int64(np.sum(active == 0.0)))
+        a, buf = self.net.arrays, getattr(self, "buf", None)
+        nc, nB, ns = int(self.sa.nc), int(a.nB), len(a.v0)
+        if buf is None or (len(buf.v), len(buf.VB), len(buf.vs)) != (nc, nB, ns):
+            self.buf = _buffers(nc, nB, ns)  # scratch, written before read: kept when it fits
         self._T = None
 
     def _built(self, state: NetworkState, old) -> AlgebraicNetwork:

@@ -199,16 +199,23 @@ def test_divergence_stops_the_run_and_keeps_earlier_samples(monkeypatch):
 
 
 def test_divergence_check_finds_the_first_large_state_past_nans():
-    """The divergence guard's pre-check ignores NaN (NaN is not "large") but must not let a NaN
-    hide a large finite value elsewhere; it reports the first row beyond the bound."""
+    """The divergence scan ignores NaN (NaN is not "large") but must not let a NaN hide a large
+    finite value elsewhere; it reports the first row beyond the bound, and whether every output
+    row is finite (the end state aside)."""
     from gridforming.routine.model import DIVERGENCE_BOUND as B
-    from gridforming.routine.model import _diverged
+    from gridforming.routine.model import _scan
 
     X = np.zeros((6, 4))
-    assert _diverged(X, np.zeros(4)) is None
+    assert _scan(X, np.zeros(4)) == (None, True)
+    X[2, 2] = 0.999 * B  # large but inside the bound: neither divergence nor non-finite
+    assert _scan(X, np.zeros(4)) == (None, True)
     X[1, 0] = np.nan
-    assert _diverged(X, np.zeros(4)) is None
+    assert _scan(X, np.zeros(4)) == (None, False)
     X[4, 3], X[5, 1] = -2 * B, 3 * B
-    assert _diverged(X, np.zeros(4)) == (4, 3, -2 * B)
-    X[4:] = 0.0
-    assert _diverged(X, np.array([np.nan, 0.0, 1.5 * B, 0.0])) == (6, 2, 1.5 * B)
+    assert _scan(X, np.zeros(4)) == ((4, 3, -2 * B), False)
+    X[1, 0] = np.inf  # inf is beyond the bound: the first such row
+    assert _scan(X, np.zeros(4)) == ((1, 0, np.inf), False)
+    X[:] = 0.0
+    assert _scan(X, np.array([np.nan, 0.0, 1.5 * B, 0.0])) == ((6, 2, 1.5 * B), True)
+    assert _scan(X, np.array([np.nan, 0.0, 0.0, 0.0])) == (None, True)
+    assert _scan(X[:0], np.zeros(4)) == (None, True)

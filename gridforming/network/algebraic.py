@@ -33,6 +33,7 @@ import scipy.sparse.linalg as spla
 from .._jit import INTERNAL
 from ..case import Case
 from ..errors import InputError
+from .sparse_lu import factorize_permuted
 from .ybus import NodeMap, build_augmented, conv_admittance_sys
 
 NetArrays = namedtuple(
@@ -60,7 +61,8 @@ class NetworkState:
     # element to ground on the dynamic network (gridforming.dynamic)
 
     def copy(self) -> NetworkState:
-        return NetworkState(*(np.array(getattr(self, f)) for f in self.__dataclass_fields__))
+        d = self.__dict__  # the fields, in order (a plain dataclass: no slots); writable copies
+        return NetworkState(*[np.array(d[f]) for f in self.__dataclass_fields__])
 
     def key(self) -> tuple:
         """A hashable fingerprint of every field (equal keys: equal states, bit for bit)."""
@@ -152,22 +154,21 @@ class AlgebraicNetwork:
         (another change, a changed bus that is not eliminated, no compiled factorization, a small
         pivot: the caller rebuilds)."""
         old = self.state
-        if (self.symbolic is None or not np.array_equal(old.branch_on, state.branch_on)
-                or not np.array_equal(old.conv_on, state.conv_on)):
+        if (self.symbolic is None or not (old.branch_on == state.branch_on).all()
+                or not (old.conv_on == state.conv_on).all()):  # one case: equal shapes
             return None
-        from .sparse_lu import factorize_permuted
-
         fast = self._fast_path()
         if fast is None:
             return None
-        base, shunts, Ap, Ai, Aq0, diag_pos, diag_q, jb_of_bus = fast
+        base, shunts, Ap, Ai, Aq0, pos_of_bus, q_of_bus = fast
         dy = (state.bus_shunt + state.fault_y) - shunts  # from the last full build: exact return
-        buses = np.flatnonzero(dy != 0)
-        jb = jb_of_bus[buses]
-        if np.any(jb < 0) or np.any(diag_pos[np.maximum(jb, 0)] < 0):
+        buses = (dy != 0).nonzero()[0]
+        q = q_of_bus[buses]
+        if (q < 0).any():
             return None
+        dyb = dy[buses]
         Aq = Aq0.copy()
-        Aq[diag_q[jb]] += dy[buses]
+        Aq[q] += dyb
         num = factorize_permuted(self.symbolic, Ap, Ai, Aq)
         if num is None:
             return None
@@ -175,7 +176,7 @@ class AlgebraicNetwork:
         new.__dict__.update(self.__dict__)
         new.state, new.Y = state, None  # Y (augmented) is not kept on this path
         # Y_BB = base + the diagonal changes, built only if asked for (the run needs the factors)
-        new._Ybb, new._ybb_delta = None, (base, diag_pos[jb], dy[buses])
+        new._Ybb, new._ybb_delta = None, (base, pos_of_bus[buses], dyb)
         Lx, Ux, Ud = num
         new.arrays = self.arrays._replace(Lx=Lx, Ux=self.arrays.Ux if self.symmetric else Ux,
                                           Ud=1.0 / Ud)  # a diagonal change keeps the symmetry
@@ -215,7 +216,13 @@ class AlgebraicNetwork:
             jb_of_bus = -np.ones(self.nodes.nb, np.int64)
             inb = self.B < self.nodes.nb
             jb_of_bus[self.B[inb]] = np.flatnonzero(inb)
-            self._fast = (base, shunts, Ap, Ai, Aq0, diag_pos, diag_q, jb_of_bus)
+            # per bus: its diagonal's position in base.data and in the permuted data; -1 when the
+            # bus is not eliminated or has no stored diagonal (the fast path does not apply)
+            jb = np.maximum(jb_of_bus, 0)
+            ok = (jb_of_bus >= 0) & (diag_pos[jb] >= 0)
+            pos_of_bus = np.where(ok, diag_pos[jb], -1)
+            q_of_bus = np.where(ok, diag_q[jb], -1)
+            self._fast = (base, shunts, Ap, Ai, Aq0, pos_of_bus, q_of_bus)
         return self._fast
 
     def _factorize(self, case: Case, symbolic):

@@ -220,14 +220,27 @@ def permuted(sym: Symbolic, A: sp.csc_matrix):
 
 def factorize_permuted(sym: Symbolic, Ap: np.ndarray, Ai: np.ndarray, Ax: np.ndarray,
                        rel_pivot: float = 1e-12):
-    """:func:`factorize` of an already permuted matrix (:func:`permuted`): no scipy indexing."""
-    Lx = np.zeros(len(sym.Li), complex)
-    Ux = np.zeros(len(sym.Ui), complex)
-    Ud = np.zeros(sym.n, complex)
-    x = np.zeros(sym.n, complex)
-    scale = np.max(np.abs(Ax)) if len(Ax) else 1.0
-    bad = _numeric(sym.n, Ap, Ai, Ax, sym.Lp, sym.Li, sym.Up, sym.Ui, Lx, Ux, Ud, x, rel_pivot * scale)
+    """:func:`factorize` of an already permuted complex matrix (:func:`permuted`): no scipy
+    indexing, one compiled call (a load event's refactorization in a sweep)."""
+    bad, Lx, Ux, Ud = _numeric_fresh(sym.n, Ap, Ai, Ax, sym.Lp, sym.Li, sym.Up, sym.Ui, rel_pivot)
     if bad >= 0:
         return None
     return Lx, Ux, Ud
+
+
+@nb.njit(cache=True)
+def _numeric_fresh(n, Ap, Ai, Ax, Lp, Li, Up, Ui, rel_pivot):
+    """:func:`_numeric` of a complex matrix into new factor arrays, the small-pivot bound
+    relative to max |A_ij|: (first small pivot or -1, Lx, Ux, Ud)."""
+    scale = 1.0
+    if len(Ax):
+        scale = 0.0
+        for v in Ax:
+            scale = max(scale, abs(v))
+    Lx = np.zeros(len(Li), np.complex128)
+    Ux = np.zeros(len(Ui), np.complex128)
+    Ud = np.zeros(n, np.complex128)
+    x = np.zeros(n, np.complex128)
+    bad = _numeric(n, Ap, Ai, Ax, Lp, Li, Up, Ui, Lx, Ux, Ud, x, rel_pivot * scale)
+    return bad, Lx, Ux, Ud
 

@@ -18,6 +18,8 @@ On failure the run keeps what was computed, is marked ``failed`` with the reason
 
 from __future__ import annotations
 
+import bisect
+import functools
 import time
 import uuid
 
@@ -29,6 +31,7 @@ from ..errors import InputError, Interrupted, SimulationError
 from ..events import EventContext
 from ..results import Run
 from ..solvers import make_solver
+from ..solvers._common import all_within
 from ..solvers.base import STATUS_INTERRUPTED
 from ..system import System
 from . import schedule
@@ -53,11 +56,14 @@ class Trace:
 
     def __init__(self, grid: np.ndarray, n_state: int, n_signal: int, n_conv: int):
         self.grid = grid
+        # for bisect, a Python search without a numpy call per segment (a short grid only)
+        self.grid_list = grid.tolist() if len(grid) <= schedule.UNIFORM_KEEP else None
         self.T = np.zeros(len(grid))
         self.X = np.zeros((len(grid), n_state))
         self.S = np.zeros((len(grid), n_signal, n_conv))
         self.filled = 0
         self.done = 0  # rows [0, done) have their signals
+        self.finite = True  # no NaN or inf among the states recorded (set by the caller's scan)
 
     def append(self, t: np.ndarray, X: np.ndarray) -> None:
         n = len(t)
@@ -105,7 +111,7 @@ class Model:
         s = self.system
         self._P0 = s.sa.P.copy()
         self._x0 = s.x0.copy()
-        self._net0 = (s.net, s.net_state.copy(), s.sa.active, s.buf)
+        self._net0 = (s.net, _frozen(s.net_state.copy()), s.sa.active, s.buf)
         self._load0 = s.case.loads.s.astype(complex).copy()
         self._forms: dict = {}  # dynamic-network forms of the prepared state, per fault-bus set
         self._param_names = {**{m.NAME: [p.name for p in m.PARAMS] for m in set(s.modules)},
@@ -120,8 +126,9 @@ class Model:
         net, state, active, buf = self._net0
         if s.net is not net:
             s.net, s.buf, s._T = net, buf, None
-        s.net_state = state.copy()
-        s.sa = s.sa._replace(active=active, n_off=np.int64(0))
+        s.net_state = state  # read-only: an event works on a copy (EventContext)
+        if s.sa.active is not active:
+            s.sa = s.sa._replace(active=active, n_off=np.int64(0))
         s.load_state = self._load0.copy()
         if params or converter_params:
             s.set_params(s.param_rows(params, converter_params))
@@ -177,10 +184,11 @@ class Model:
         status, message = "complete", ""
         applied: list[dict] = []
         pending = list(prim)
-        bar = Progress.start(progress, t_end, self._label(), self.solver)
+        bar = Progress.start(progress, t_end, self._label, self.solver)
         t = 0.0
         try:
             trace.append(np.zeros(1), x[None])
+            trace.finite = bool(np.isfinite(x).all())
             x, pending = self._apply_events(form, 0.0, x, pending, applied, counters, trace)
             h = 0.0
             for tb in [tb for tb in times if tb > 0.0] + [t_end]:
@@ -201,7 +209,7 @@ class Model:
         except (InputError, FloatingPointError, ZeroDivisionError) as exc:  # keep the states
             status, message = "failed", message or f"signal evaluation failed: {exc}"
         n = trace.filled
-        if status == "complete" and not np.all(np.isfinite(trace.X[:n])):
+        if status == "complete" and not trace.finite:
             status, message = "failed", "the state became non-finite"
         run = Run(
             run_id=run_id, case=case,
@@ -230,8 +238,12 @@ class Model:
     def _segment(self, form, t: float, t1: float, x: np.ndarray, h: float, trace: Trace,
                  counters: dict, bar) -> tuple[np.ndarray, float]:
         """Integrate the smooth piece [t, t1], record its samples; (state at t1, last step)."""
-        grid = trace.grid
-        t_out = grid[(grid > t + 1e-15) & (grid <= t1 + 1e-15)]
+        grid, gl = trace.grid, trace.grid_list  # the samples in (t + eps, t1 + eps]
+        if gl is not None:
+            t_out = grid[bisect.bisect_right(gl, t + 1e-15):bisect.bisect_right(gl, t1 + 1e-15)]
+        else:
+            t_out = grid[np.searchsorted(grid, t + 1e-15, "right"):
+                         np.searchsorted(grid, t1 + 1e-15, "right")]
         seg = bar.integrate(form.integrate, t, t1, x, t_out, h)
         for key, val in seg.counters.items():
             if val is None or val < 0 or counters[key] is None:
@@ -240,7 +252,8 @@ class Model:
                 counters[key] += val
         counters["segments"] += 1
         nf = seg.n_filled
-        div = _diverged(seg.x_out[:nf], seg.x_end)
+        div, finite = _scan(seg.x_out[:nf], seg.x_end)
+        trace.finite &= finite
         if div is not None:
             nf = min(nf, div[0] + 1)
         if nf:
@@ -268,8 +281,9 @@ class Model:
         for e in now:
             e.apply(ctx)
             applied.append(e.to_dict())
-        if not np.array_equal(ctx.P, s.P):
-            s.set_params(ctx.P)
+        P = ctx.new_params()
+        if P is not None:
+            s.set_params(P)
         changed = ctx.refactor or not _same_sources(ctx.net_state, s.net_state)
         if ctx.refactor:
             s.set_network(ctx.net_state)
@@ -279,6 +293,7 @@ class Model:
         x = form.after_event(tn, x, changed)
         return x, [e for e in pending if e.t > tn + 1e-15]
 
+    @functools.cached_property
     def _label(self) -> str:
         names = sorted(set(self.system.controller_names))
         return f"{'+'.join(names)}/{'+'.join(sorted(set(self.system.fidelities)))}"
@@ -324,6 +339,8 @@ def overcurrent(run: Run) -> dict:
     if "i_ratio" not in run.signal_names or not len(run.t):
         return {}
     r = run.signals[:, run.signal_names.index("i_ratio"), :]
+    if not np.fmax.reduce(r, axis=None) > 1.0:  # NaN-ignoring: the common case, one reduction
+        return {}
     out = {}
     for k in np.flatnonzero(np.max(r, axis=0) > 1.0):
         j = int(np.argmax(r[:, k]))
@@ -331,21 +348,36 @@ def overcurrent(run: Run) -> dict:
     return out
 
 
-def _diverged(X: np.ndarray, x_end: np.ndarray):
-    """(row, state, value) of the first output row with a finite |x| > DIVERGENCE_BOUND (row =
-    len(X) if only the segment's end state is beyond it), or None."""
-    with np.errstate(invalid="ignore"):
-        for row0, M in ((0, X), (len(X), np.asarray(x_end)[None])):
-            if not M.size or not (np.fmax.reduce(M, axis=None) > DIVERGENCE_BOUND
-                                  or np.fmin.reduce(M, axis=None) < -DIVERGENCE_BOUND):
-                continue  # two NaN-ignoring reductions, no temporaries: the common case
+def _scan(X: np.ndarray, x_end: np.ndarray):
+    """(divergence, finite) of a segment's output rows ``X`` and end state: divergence is
+    (row, state, value) of the first row with a |x| > DIVERGENCE_BOUND, NaN aside (row = len(X)
+    if only the end state is beyond it), or None; finite is False if a row holds a NaN or inf."""
+    x_end = np.asarray(x_end, float)
+    if all_within(X, x_end, DIVERGENCE_BOUND):
+        return None, True  # one compiled pass: the common case
+    finite = True
+    for row0, M in ((0, X), (len(X), x_end[None])):
+        if not M.size:
+            continue
+        if M.max() <= DIVERGENCE_BOUND and M.min() >= -DIVERGENCE_BOUND:
+            continue  # (a NaN fails both tests)
+        if row0 == 0:
+            finite = bool(np.isfinite(M).all())
+        with np.errstate(invalid="ignore"):
             big = np.abs(M) > DIVERGENCE_BOUND  # NaN compares False
-            rows = np.flatnonzero(big.any(axis=1))
-            if len(rows):
-                r = rows[0]
-                k = int(np.flatnonzero(big[r])[0])
-                return row0 + r, k, float(M[r, k])
-    return None
+        rows = np.flatnonzero(big.any(axis=1))
+        if len(rows):
+            r = rows[0]
+            k = int(np.flatnonzero(big[r])[0])
+            return (row0 + r, k, float(M[r, k])), finite
+    return None, finite
+
+
+def _frozen(state):
+    """``state`` with read-only arrays (the prepared network state every run starts from)."""
+    for a in state.__dict__.values():
+        a.setflags(write=False)
+    return state
 
 
 def _same_sources(a, b) -> bool:

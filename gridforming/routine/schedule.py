@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 import numbers
 
 import numpy as np
@@ -16,7 +17,8 @@ MAX_OUTPUT_SAMPLES = 5_000_000  # output samples of one run at most
 
 def check_t_end(t_end) -> float:
     """``t_end`` as a float: a finite real number > 0 (numpy scalars accepted, bool not)."""
-    if isinstance(t_end, bool | np.bool_) or not isinstance(t_end, numbers.Real):
+    if type(t_end) is not float and (isinstance(t_end, bool | np.bool_)
+                                     or not isinstance(t_end, numbers.Real)):
         raise InputError(f"t_end must be a finite number > 0 (seconds), got {t_end!r}")
     t = float(t_end)
     if not (np.isfinite(t) and t > 0):
@@ -43,7 +45,8 @@ def primitives(case: Case, events, t_end: float) -> list[Event]:
             raise InputError(f"event {ev.describe()}: time {ev.t} s is outside [0, t_end = {t_end}]")
         ev.check(case)
         for p in ev.expand():
-            p.check(case)
+            if p is not ev:
+                p.check(case)
             prim.append(p)
     prim.sort(key=lambda e: e.t)
     _check_conflicts(case, prim)
@@ -77,6 +80,44 @@ def fault_buses(case: Case, prim: list[Event]) -> tuple[int, ...]:
 def output_grid(t_end: float, dt_out: float | None, nx: int, times) -> np.ndarray:
     """Uniform samples every ``dt_out`` (default 1 ms, coarser for very large systems so that at
     most :data:`MAX_OUTPUT_VALUES` state values are kept) plus the event instants."""
+    uniform, dt_out, ulist = _uniform(t_end, dt_out, nx if dt_out is None else 0)
+    times = list(times)
+    tol = 1e-9 * dt_out
+    if ulist is not None and len(times) <= 16:
+        return _merged(ulist, t_end, tol, times)
+    grid = uniform
+    ev = np.asarray(times, float)
+    if len(ev):  # an event instant replaces a uniform sample within round-off of it (k dt_out
+        # and t_event may differ in the last bit: two samples 1e-16 s apart would show both sides)
+        near = np.abs(grid[:, None] - ev[None, :]).min(axis=1) <= tol
+        grid = grid[~near]
+    if not len(grid) or grid[-1] < t_end - 1e-12:
+        grid = np.append(grid, t_end)
+    if len(ev):  # the union of two sorted arrays (np.union1d's values, without its overhead)
+        grid = np.concatenate((grid, ev))
+        grid.sort()
+        keep = np.empty(len(grid), bool)
+        keep[0] = True
+        np.not_equal(grid[1:], grid[:-1], out=keep[1:])
+        grid = grid[keep]
+    if grid[0] < 0 or grid[-1] > t_end:  # sorted: only the ends can lie outside [0, t_end]
+        grid = grid[(grid >= 0) & (grid <= t_end)]
+    return grid.copy() if grid is uniform else grid
+
+
+_UNIFORM: dict = {}  # (t_end, dt_out, nx) -> the uniform grid, for a sweep's repeated runs
+UNIFORM_KEEP = 100_000  # samples: a grid up to this size is kept
+
+
+def _uniform(t_end: float, dt_out, nx: int) -> tuple[np.ndarray, float]:
+    """The uniform part of :func:`output_grid` (read-only) and the sampling step."""
+    key = (t_end, type(dt_out), dt_out, nx)
+    try:
+        hit = _UNIFORM.get(key)
+    except TypeError:  # an unhashable dt_out: rejected below
+        key = hit = None
+    if hit is not None:
+        return hit
     if dt_out is None:
         n = int(min(np.ceil(t_end / 1e-3), max(50, MAX_OUTPUT_VALUES // max(nx, 1))))
         dt_out = t_end / max(n, 1)
@@ -88,13 +129,41 @@ def output_grid(t_end: float, dt_out: float | None, nx: int, times) -> np.ndarra
         raise InputError(f"the output grid would hold {n + 1} samples (t_end = {t_end:g} s, dt_out = "
                          f"{dt_out:g} s; at most {MAX_OUTPUT_SAMPLES}); give a larger dt_out")
     grid = np.arange(n + 1) * dt_out
-    ev = np.asarray(list(times), float)
-    tol = 1e-9 * dt_out
-    if len(ev):  # an event instant replaces a uniform sample within round-off of it (k dt_out
-        # and t_event may differ in the last bit: two samples 1e-16 s apart would show both sides)
-        near = np.abs(grid[:, None] - ev[None, :]).min(axis=1) <= tol
-        grid = grid[~near]
-    if not len(grid) or grid[-1] < t_end - 1e-12:
-        grid = np.append(grid, t_end)
-    grid = np.union1d(grid, ev)
-    return grid[(grid >= 0) & (grid <= t_end)]
+    grid.setflags(write=False)
+    if len(grid) > UNIFORM_KEEP:
+        return grid, dt_out, None
+    out = (grid, dt_out, grid.tolist())
+    if key is not None:
+        if len(_UNIFORM) >= 32:
+            _UNIFORM.pop(next(iter(_UNIFORM)))
+        _UNIFORM[key] = out
+    return out
+
+
+def _merged(ulist: list, t_end: float, tol: float, times: list) -> np.ndarray:
+    """:func:`output_grid` for a few event instants, in Python on the uniform samples' list:
+    the same values (a sample k dt_out with |k dt_out - t_e| <= tol is dropped; t_end appended
+    if missing; the union with the instants; [0, t_end] kept), without a numpy call per step."""
+    ev = sorted(set(float(e) for e in times))
+    drop = set()
+    for e in ev:  # the samples within tol of e lie in [e - 2 tol, e + 2 tol]
+        j = bisect.bisect_left(ulist, e - 2 * tol)
+        while j < len(ulist) and ulist[j] <= e + 2 * tol:
+            if abs(ulist[j] - e) <= tol:
+                drop.add(j)
+            j += 1
+    out, start = [], 0
+    for k in sorted(drop):
+        out += ulist[start:k]
+        start = k + 1
+    out += ulist[start:]
+    if not out or out[-1] < t_end - 1e-12:
+        out.append(t_end)
+        ev = [e for e in ev if e != t_end]
+    # a kept sample differs from every instant (|g - e| > tol), so the union is a merge
+    out += ev
+    out.sort()
+    while out and out[-1] > t_end:
+        out.pop()
+    lo = bisect.bisect_left(out, 0.0)
+    return np.array(out[lo:], dtype=float)

@@ -16,3 +16,17 @@ def wrms_norm(e, x, xn, rtol, atol):
         r = e[i] / sc
         s += r * r
     return np.sqrt(s / max(n, 1))
+
+
+@nb.njit(cache=True, nogil=True)
+def all_within(X, x_end, bound):
+    """Every entry of the output rows X and of the end state x_end in [-bound, bound] (so
+    finite): one pass for the routine's divergence check of a segment."""
+    for i in range(X.shape[0]):
+        for j in range(X.shape[1]):
+            if not abs(X[i, j]) <= bound:
+                return False
+    for j in range(len(x_end)):
+        if not abs(x_end[j]) <= bound:
+            return False
+    return True
