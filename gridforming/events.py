@@ -32,7 +32,6 @@ import numpy as np
 from . import controllers as ctl
 from .errors import InputError
 
-
 _PLAIN = (bool, int, float, complex, str)  # field values to_dict keeps as they are
 
 
