@@ -287,10 +287,10 @@ class LoadChange(Event):
         case = ctx.case
         ld = case.loads
         if self.load is None:
-            idx, b, mag2 = _all_loads(case)
+            idx, b, mag2, unique = _all_loads(case)
         else:
             idx = np.array([case.load_index(self.load)])
-            b, mag2 = _load_v2(case, idx)
+            (b, mag2), unique = _load_v2(case, idx), True
         cur = ctx.system.load_state
         s_old = cur[idx]
         if self.scale is not None:
@@ -301,8 +301,11 @@ class LoadChange(Event):
                 s_new.real = self.p_mw / case.s_base_mva
             if self.q_mvar is not None:
                 s_new.imag = self.q_mvar / case.s_base_mva
-        # added in load order (np.add.at is unbuffered): bit-identical to the load-by-load update
-        np.add.at(ctx.net_state.bus_shunt, b, np.conj(s_new - s_old) / mag2)
+        dy = np.conj(s_new - s_old) / mag2
+        if unique:  # one load per bus: one addition per bus
+            ctx.net_state.bus_shunt[b] += dy
+        else:  # added in load order (np.add.at is unbuffered): as the load-by-load update
+            np.add.at(ctx.net_state.bus_shunt, b, dy)
         cur[idx] = s_new
         ctx.refactor = True
 
@@ -316,13 +319,15 @@ def _load_v2(case, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _all_loads(case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(every load's index, bus, |v|^2), kept on the case while its loads and dispatch stay."""
+    """(every load's index, bus, |v|^2, whether no two loads share a bus), kept on the case while
+    its loads and dispatch stay."""
     hit = case.__dict__.get("_all_loads")
     if hit is None or hit[0] is not case.loads or hit[1] is not case.dispatch:
         idx = np.arange(len(case.loads))
-        hit = (case.loads, case.dispatch, idx, *_load_v2(case, idx))
-        for a in hit[2:]:
+        b, mag2 = _load_v2(case, idx)
+        for a in (idx, b, mag2):
             a.setflags(write=False)
+        hit = (case.loads, case.dispatch, idx, b, mag2, len(np.unique(b)) == len(b))
         case.__dict__["_all_loads"] = hit
     return hit[2:]
 

@@ -106,18 +106,28 @@ def test_event_text_form_round_trip():
         gf.parse_event("flood@1")
 
 
+@pytest.mark.parametrize("shared", [False, True])
 @pytest.mark.parametrize("kw", [{"scale": 1.3}, {"load": 1, "p_mw": 0.7}, {"load": 0, "q_mvar": -0.2},
                                 {"scale": 0.0}])
-def test_a_load_change_adds_each_load_s_shunt_at_its_bus_as_a_load_by_load_update(kw):
+def test_a_load_change_adds_each_load_s_shunt_at_its_bus_as_a_load_by_load_update(kw, shared):
     """The vectorized update of every load equals the constant-impedance shunt change
     conj(s_new - s_old) / |v_dispatch|^2 of each load added at its bus one load at a time (twice:
-    the second change starts from the first's loads), to the bit."""
+    the second change starts from the first's loads), to the bit; with loads sharing a bus (the
+    case as it is) and with one load per bus."""
     from types import SimpleNamespace
 
     from gridforming.network.algebraic import initial_network_state
 
     case = gf.load_case("cigre-mv-der-island")
+    if not shared:  # the case has buses with several loads; keep the first load of each bus
+        import dataclasses
+
+        _, first = np.unique(case.loads.bus, return_index=True)
+        keep = np.sort(first)
+        case.loads = dataclasses.replace(case.loads, names=[case.loads.names[k] for k in keep],
+                                         bus=case.loads.bus[keep], s=case.loads.s[keep])
     ld, vd = case.loads, case.dispatch.v_bus
+    assert (len(np.unique(ld.bus)) < len(ld)) == shared
     if "load" in kw:  # two loads on one bus would also be added in order
         kw = {**kw, "load": ld.names[kw["load"]]}
     ev = gf.LoadChange(0.1, **kw)

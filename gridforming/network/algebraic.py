@@ -33,7 +33,7 @@ import scipy.sparse.linalg as spla
 from .._jit import INTERNAL
 from ..case import Case
 from ..errors import InputError
-from .sparse_lu import factorize_permuted
+from .sparse_lu import refactor_diagonal
 from .ybus import NodeMap, build_augmented, conv_admittance_sys
 
 NetArrays = namedtuple(
@@ -161,23 +161,18 @@ class AlgebraicNetwork:
         if fast is None:
             return None
         base, shunts, Ap, Ai, Aq0, pos_of_bus, q_of_bus = fast
-        dy = (state.bus_shunt + state.fault_y) - shunts  # from the last full build: exact return
-        buses = (dy != 0).nonzero()[0]
-        q = q_of_bus[buses]
-        if (q < 0).any():
-            return None
-        dyb = dy[buses]
-        Aq = Aq0.copy()
-        Aq[q] += dyb
-        num = factorize_permuted(self.symbolic, Ap, Ai, Aq)
+        # the changes from the last full build's shunts (an exact return to them is no change)
+        num = refactor_diagonal(self.symbolic, Ap, Ai, Aq0, q_of_bus,
+                                np.asarray(state.bus_shunt, complex),
+                                np.asarray(state.fault_y, complex), shunts)
         if num is None:
             return None
+        Lx, Ux, Ud, dy = num
         new = object.__new__(AlgebraicNetwork)
         new.__dict__.update(self.__dict__)
         new.state, new.Y = state, None  # Y (augmented) is not kept on this path
         # Y_BB = base + the diagonal changes, built only if asked for (the run needs the factors)
-        new._Ybb, new._ybb_delta = None, (base, pos_of_bus[buses], dyb)
-        Lx, Ux, Ud = num
+        new._Ybb, new._ybb_delta = None, (base, pos_of_bus, dy)
         new.arrays = self.arrays._replace(Lx=Lx, Ux=self.arrays.Ux if self.symmetric else Ux,
                                           Ud=1.0 / Ud)  # a diagonal change keeps the symmetry
         return new
@@ -187,9 +182,10 @@ class AlgebraicNetwork:
         """Y_BB (csc, system pu) of this network; on the :meth:`with_shunts` path built from the
         base and its diagonal changes at first use."""
         if self._Ybb is None:
-            base, pos, dy = self._ybb_delta
+            base, pos_of_bus, dy = self._ybb_delta
+            buses = np.flatnonzero(dy != 0)
             y = base.copy()
-            y.data[pos] += dy
+            y.data[pos_of_bus[buses]] += dy[buses]
             self._Ybb = y
         return self._Ybb
 

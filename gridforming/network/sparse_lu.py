@@ -218,14 +218,36 @@ def permuted(sym: Symbolic, A: sp.csc_matrix):
     return Tq.indptr.astype(np.int64), Tq.indices.astype(np.int64), data, where
 
 
-def factorize_permuted(sym: Symbolic, Ap: np.ndarray, Ai: np.ndarray, Ax: np.ndarray,
-                       rel_pivot: float = 1e-12):
-    """:func:`factorize` of an already permuted complex matrix (:func:`permuted`): no scipy
-    indexing, one compiled call (a load event's refactorization in a sweep)."""
-    bad, Lx, Ux, Ud = _numeric_fresh(sym.n, Ap, Ai, Ax, sym.Lp, sym.Li, sym.Up, sym.Ui, rel_pivot)
-    if bad >= 0:
-        return None
-    return Lx, Ux, Ud
+def refactor_diagonal(sym: Symbolic, Ap: np.ndarray, Ai: np.ndarray, Aq0: np.ndarray,
+                      q_of: np.ndarray, y_new: np.ndarray, y_add: np.ndarray, y_old: np.ndarray,
+                      rel_pivot: float = 1e-12):
+    """Factors of the permuted matrix ``Aq0`` with diagonal changes dy = (y_new + y_add) - y_old
+    (one per element k, at position ``q_of[k]`` of the permuted data), in one compiled call:
+    (Lx, Ux, Ud, dy), or None when a changed element has no position (q_of < 0) or a pivot is
+    small.  Bit-identical to ``Aq = Aq0.copy(); Aq[q_of[k]] += dy[k]`` and :func:`factorize` of
+    Aq (the same elimination, the bound rel_pivot * max |Aq_ij|)."""
+    code, Lx, Ux, Ud, dy = _diag_refactor(sym.n, Ap, Ai, Aq0, q_of, y_new, y_add, y_old, sym.Lp,
+                                          sym.Li, sym.Up, sym.Ui, rel_pivot)
+    return None if code != -1 else (Lx, Ux, Ud, dy)
+
+
+@nb.njit(cache=True)
+def _diag_refactor(n, Ap, Ai, Aq0, q_of, y_new, y_add, y_old, Lp, Li, Up, Ui, rel_pivot):
+    """:func:`refactor_diagonal`: (code: -1 factored, -2 no position, else the small pivot's
+    column; Lx, Ux, Ud, dy)."""
+    m = len(y_new)
+    dy = np.empty(m, np.complex128)
+    Aq = Aq0.copy()
+    for k in range(m):
+        d = (y_new[k] + y_add[k]) - y_old[k]
+        dy[k] = d
+        if d != 0:
+            if q_of[k] < 0:
+                e = np.zeros(0, np.complex128)
+                return -2, e, e, e, dy
+            Aq[q_of[k]] += d
+    bad, Lx, Ux, Ud = _numeric_fresh(n, Ap, Ai, Aq, Lp, Li, Up, Ui, rel_pivot)
+    return bad, Lx, Ux, Ud, dy
 
 
 @nb.njit(cache=True)
