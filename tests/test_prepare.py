@@ -131,6 +131,33 @@ def test_failed_run_returned_or_raised(island):
     assert err.value.run is not None and err.value.run.status == "failed"
 
 
+def test_a_failed_signal_evaluation_keeps_the_states(island, monkeypatch):
+    """Signals that cannot be evaluated after the load step fail the run; the states of every
+    sample and the signals before the step are kept, the failed rows' signals are zeros."""
+    from gridforming.routine import forms
+
+    model = gf.prepare(island, "dvoc")
+    ref = model.run(0.3, [gf.LoadChange(0.1, scale=1.3)], run_id="r", progress=False)
+    calls = []
+    orig = forms.Form.signals
+
+    def flaky(self, ts, X, out=None):
+        calls.append(len(ts))
+        if len(calls) > 1:
+            raise gf.InputError("no signals after the event")
+        return orig(self, ts, X, out)
+
+    monkeypatch.setattr(forms.Form, "signals", flaky)
+    run = model.run(0.3, [gf.LoadChange(0.1, scale=1.3)], run_id="r", progress=False,
+                    raise_on_failure=False)
+    assert run.status == "failed" and "no signals after the event" in run.message
+    assert np.array_equal(run.t, ref.t) and np.array_equal(run.x, ref.x)
+    k = calls[0]  # the rows before the event
+    assert 0 < k < len(ref.t)
+    assert np.array_equal(run.signals[:k], ref.signals[:k], equal_nan=True)
+    assert not np.any(run.signals[k:]) and np.any(np.nan_to_num(ref.signals[k:]))
+
+
 def test_single_event_and_t_end_types(island):
     model = gf.prepare(island, "dvoc")
     one = model.run(np.float32(0.25), gf.LoadChange(0.1, scale=1.1), run_id="e", progress=False)

@@ -29,7 +29,8 @@ EDGES = [  # (t_end, dt_out, instants): a last uniform sample just beyond t_end,
     # both ends, an instant within round-off of a sample, many instants (the numpy path)
     (0.01 * (200 - 5e-10), 0.01, []), (0.01 * (200 - 5e-10), 0.01, [1.0]), (1.0, 0.1, [0.0, 1.0]),
     (1.0, 0.1, [0.30000000000000004, 0.5]), (1.0, 1e-3, list(np.linspace(0.05, 0.95, 40))),
-    (0.5, 0.2, [0.5]), (0.25, 1.0, [0.1])]
+    (0.5, 0.2, [0.5]), (0.25, 1.0, [0.1]), (1.0, 1e-3, [0.0, 0.5, 1.0]),
+    (1e-3 * (1000 - 5e-10), 1e-3, [0.2000000000000001])]
 
 
 @pytest.mark.parametrize("t_end, dt_out, times", EDGES)

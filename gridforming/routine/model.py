@@ -58,9 +58,11 @@ class Trace:
         self.grid = grid
         # for bisect, a Python search without a numpy call per segment (a short grid only)
         self.grid_list = grid.tolist() if len(grid) <= schedule.UNIFORM_KEEP else None
-        self.T = np.zeros(len(grid))
-        self.X = np.zeros((len(grid), n_state))
-        self.S = np.zeros((len(grid), n_signal, n_conv))
+        # rows [0, filled) are written before they are read (append, flush; the rows a failed
+        # flush left are zeroed by fail_pending), the rest is never shown: no memset
+        self.T = np.empty(len(grid))
+        self.X = np.empty((len(grid), n_state))
+        self.S = np.empty((len(grid), n_signal, n_conv))
         self.filled = 0
         self.done = 0  # rows [0, done) have their signals
         self.finite = True  # no NaN or inf among the states recorded (set by the caller's scan)
@@ -70,6 +72,10 @@ class Trace:
         self.T[self.filled:self.filled + n] = t
         self.X[self.filled:self.filled + n] = X
         self.filled += n
+
+    def fail_pending(self) -> None:
+        """The rows whose signals could not be evaluated: zeros."""
+        self.S[self.done:self.filled] = 0.0
 
     def flush(self, form, before: float | None = None) -> None:
         """Signals of the pending rows (only those with t < ``before`` if given)."""
@@ -207,6 +213,7 @@ class Model:
         try:
             trace.flush(form)
         except (InputError, FloatingPointError, ZeroDivisionError) as exc:  # keep the states
+            trace.fail_pending()
             status, message = "failed", message or f"signal evaluation failed: {exc}"
         n = trace.filled
         if status == "complete" and not trace.finite:

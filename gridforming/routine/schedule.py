@@ -84,7 +84,7 @@ def output_grid(t_end: float, dt_out: float | None, nx: int, times) -> np.ndarra
     times = list(times)
     tol = 1e-9 * dt_out
     if ulist is not None and len(times) <= 16:
-        return _merged(ulist, t_end, tol, times)
+        return _merged(uniform, ulist, t_end, tol, times)
     grid = uniform
     ev = np.asarray(times, float)
     if len(ev):  # an event instant replaces a uniform sample within round-off of it (k dt_out
@@ -107,6 +107,7 @@ def output_grid(t_end: float, dt_out: float | None, nx: int, times) -> np.ndarra
 
 _UNIFORM: dict = {}  # (t_end, dt_out, nx) -> the uniform grid, for a sweep's repeated runs
 UNIFORM_KEEP = 100_000  # samples: a grid up to this size is kept
+SHORT_GRID = 400  # samples: a shorter grid is merged with the event instants in Python lists
 
 
 def _uniform(t_end: float, dt_out, nx: int) -> tuple[np.ndarray, float]:
@@ -140,10 +141,11 @@ def _uniform(t_end: float, dt_out, nx: int) -> tuple[np.ndarray, float]:
     return out
 
 
-def _merged(ulist: list, t_end: float, tol: float, times: list) -> np.ndarray:
-    """:func:`output_grid` for a few event instants, in Python on the uniform samples' list:
-    the same values (a sample k dt_out with |k dt_out - t_e| <= tol is dropped; t_end appended
-    if missing; the union with the instants; [0, t_end] kept), without a numpy call per step."""
+def _merged(uniform: np.ndarray, ulist: list, t_end: float, tol: float, times: list) -> np.ndarray:
+    """:func:`output_grid` for a few event instants, the samples to drop found by bisection in
+    the uniform samples' list: the same values (a sample k dt_out with |k dt_out - t_e| <= tol is
+    dropped; t_end appended if missing; the union with the instants; [0, t_end] kept) with a
+    few numpy calls, in Python lists for a short grid."""
     ev = sorted(set(float(e) for e in times))
     drop = set()
     for e in ev:  # the samples within tol of e lie in [e - 2 tol, e + 2 tol]
@@ -152,6 +154,17 @@ def _merged(ulist: list, t_end: float, tol: float, times: list) -> np.ndarray:
             if abs(ulist[j] - e) <= tol:
                 drop.add(j)
             j += 1
+    # a kept sample differs from every instant (|g - e| > tol), so the union is a merge
+    if len(ulist) > SHORT_GRID:
+        g = np.delete(uniform, sorted(drop)) if drop else uniform
+        if not len(g) or g[-1] < t_end - 1e-12:
+            g = np.append(g, t_end)
+            ev = [e for e in ev if e != t_end]
+        if ev:
+            g = np.insert(g, np.searchsorted(g, ev), ev)
+        if g[0] < 0 or g[-1] > t_end:
+            g = g[(g >= 0) & (g <= t_end)]
+        return g.copy() if g is uniform else g
     out, start = [], 0
     for k in sorted(drop):
         out += ulist[start:k]
@@ -160,7 +173,6 @@ def _merged(ulist: list, t_end: float, tol: float, times: list) -> np.ndarray:
     if not out or out[-1] < t_end - 1e-12:
         out.append(t_end)
         ev = [e for e in ev if e != t_end]
-    # a kept sample differs from every instant (|g - e| > tol), so the union is a merge
     out += ev
     out.sort()
     while out and out[-1] > t_end:
