@@ -12,10 +12,11 @@ from gridforming.routine import schedule
 
 
 def reference_grid(t_end, dt_out, times):
-    """The output grid by its definition: uniform samples, those within 1e-9 dt_out of an event
-    instant dropped, t_end appended if missing, the union with the event instants."""
+    """The output grid by its definition: uniform samples up to t_end, those within 1e-9 dt_out
+    of an event instant dropped, t_end appended if missing, the union with the event instants."""
     n = int(np.floor(t_end / dt_out + 1e-9))
     grid = np.arange(n + 1) * dt_out
+    grid = grid[grid <= t_end]
     ev = np.asarray(times, float)
     if len(ev):
         grid = grid[~(np.abs(grid[:, None] - ev[None, :]).min(axis=1) <= 1e-9 * dt_out)]
@@ -35,8 +36,17 @@ EDGES = [  # (t_end, dt_out, instants): a last uniform sample just beyond t_end,
 
 @pytest.mark.parametrize("t_end, dt_out, times", EDGES)
 def test_output_grid_edges(t_end, dt_out, times):
-    assert np.array_equal(schedule.output_grid(t_end, dt_out, 10, times),
-                          reference_grid(t_end, dt_out, times))
+    grid = schedule.output_grid(t_end, dt_out, 10, times)
+    assert np.array_equal(grid, reference_grid(t_end, dt_out, times))
+    assert grid[0] == 0.0 and abs(grid[-1] - t_end) <= 1e-12  # a run always ends with a sample
+
+
+def test_a_run_ends_with_a_sample_at_t_end():
+    """t_end a hair below a multiple of dt_out: the last sample is t_end, not one dt_out early."""
+    case = gf.load_case("cigre-mv-der-island")
+    t_end = 0.01 * (20 - 5e-10)
+    run = gf.simulate(case, "dvoc", t_end=t_end, dt_out=0.01, progress=False)
+    assert run.t[-1] == t_end and len(run.t) == 21
 
 
 def test_output_grid_equals_its_definition():
@@ -51,6 +61,7 @@ def test_output_grid_equals_its_definition():
         times = sorted({e for e in ev if e <= t_end})
         got = schedule.output_grid(t_end, dt_out, 10, times)
         assert np.array_equal(got, reference_grid(t_end, dt_out, times)), (t_end, dt_out, times)
+        assert got[0] == 0.0 and abs(got[-1] - t_end) <= 1e-12
         assert got.flags.writeable  # never the kept uniform grid itself
         got[:] = -1.0
         assert np.array_equal(schedule.output_grid(t_end, dt_out, 10, times),

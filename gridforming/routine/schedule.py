@@ -130,6 +130,8 @@ def _uniform(t_end: float, dt_out, nx: int) -> tuple[np.ndarray, float]:
         raise InputError(f"the output grid would hold {n + 1} samples (t_end = {t_end:g} s, dt_out = "
                          f"{dt_out:g} s; at most {MAX_OUTPUT_SAMPLES}); give a larger dt_out")
     grid = np.arange(n + 1) * dt_out
+    if grid[-1] > t_end:  # n dt_out beyond t_end by round-off: t_end itself is appended instead
+        grid = grid[:-1]
     grid.setflags(write=False)
     if len(grid) > UNIFORM_KEEP:
         return grid, dt_out, None
