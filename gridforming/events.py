@@ -318,7 +318,7 @@ def _load_v2(case, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return b, np.power(np.hypot(v.real, v.imag), np.full(len(b), 2.0))
 
 
-def _all_loads(case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _all_loads(case) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
     """(every load's index, bus, |v|^2, whether no two loads share a bus), kept on the case while
     its loads and dispatch stay."""
     hit = case.__dict__.get("_all_loads")

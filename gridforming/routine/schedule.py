@@ -110,8 +110,9 @@ UNIFORM_KEEP = 100_000  # samples: a grid up to this size is kept
 SHORT_GRID = 400  # samples: a shorter grid is merged with the event instants in Python lists
 
 
-def _uniform(t_end: float, dt_out, nx: int) -> tuple[np.ndarray, float]:
-    """The uniform part of :func:`output_grid` (read-only) and the sampling step."""
+def _uniform(t_end: float, dt_out, nx: int) -> tuple[np.ndarray, float, list | None]:
+    """The uniform part of :func:`output_grid` (read-only), the sampling step and the samples as
+    a list (None for a grid longer than UNIFORM_KEEP, which is not kept either)."""
     key = (t_end, type(dt_out), dt_out, nx)
     try:
         hit = _UNIFORM.get(key)
