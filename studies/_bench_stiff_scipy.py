@@ -168,7 +168,7 @@ class Reduced:
     def jac(self, t, y):
         indptr, indices, n = self.form.pattern
         vals = np.zeros(len(indices))
-        self.form.kernels()[1](float(t), self.full(y), vals, self.form.args)
+        self.form.python_kernels()[1](float(t), self.full(y), vals, self.form.args)
         v = self.c0.copy()
         np.add.at(v, self.sel_pos, vals[self.sel])
         nr = len(self.d)
