@@ -31,20 +31,6 @@ def _value(text: str):
     return text
 
 
-def _line_dynamics(text: str):
-    """--line-dynamics: "all", "none", "cutoff:HZ" or branch names separated by commas."""
-    from .errors import InputError
-
-    if text in ("all", "none"):
-        return text
-    if text.startswith("cutoff:"):
-        try:
-            return {"cutoff_hz": float(text.split(":", 1)[1])}
-        except ValueError:
-            raise InputError(f"--line-dynamics cutoff:HZ needs a number, got {text!r}") from None
-    return [b.strip() for b in text.split(",") if b.strip()]
-
-
 def _params(items: list[str]) -> tuple[dict, dict]:
     """NAME=VALUE (all converters) or CONVERTER.NAME=VALUE (one converter)."""
     from .errors import InputError
@@ -88,6 +74,7 @@ def cmd_cases(args) -> int:
 
 def cmd_run(args) -> int:
     from .cases import load_case
+    from .dynamic import parse_line_dynamics
     from .errors import Interrupted, SimulationError, StoreError
     from .events import parse_event
     from .simulate import simulate
@@ -102,7 +89,7 @@ def cmd_run(args) -> int:
                        events=events, solver=args.solver, rtol=args.rtol, atol=args.atol,
                        dt_out=args.dt_out, run_id=args.run_id, progress=not args.quiet,
                        network=args.network, fidelity=args.fidelity,
-                       line_dynamics=_line_dynamics(args.line_dynamics),
+                       line_dynamics=parse_line_dynamics(args.line_dynamics),
                        solver_options={"jac_reuse": True} if args.jac_reuse else None)
     except (SimulationError, Interrupted) as exc:
         if exc.run is None:

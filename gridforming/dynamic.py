@@ -92,10 +92,11 @@ from .solvers.rosenbrock import register_entry, ros_core
 # endpoint kinds of a series element (GROUND: the to-end of a fault element, voltage 0)
 NODE, SOURCE, CONV, GROUND = 0, 1, 2, 3
 
+# the work arrays the kernels write (a thread evaluating signals needs its own: _private)
+DYN_WORK = ("v", "iconv", "w", "vs", "ie", "V", "Fv", "Fi", "Fw", "Gv", "Gi")
 DynArrays = namedtuple("DynArrays", [
     "nx", "ne", "nn", "fk", "fi", "tk", "ti", "af", "at", "ai", "cf", "ct", "ysc", "cel", "scale",
-    "posA", "posI", "const_pos", "const_val", "v0", "mag", "phase", "dw", "t_ref",
-    "v", "iconv", "w", "vs", "ie", "V", "Fv", "Fi", "Fw", "Gv", "Gi",
+    "posA", "posI", "const_pos", "const_val", "v0", "mag", "phase", "dw", "t_ref", *DYN_WORK,
 ])
 
 
@@ -203,11 +204,26 @@ def dyn_signals(ts, Z, args, dz, f0_hz, out):
 def _private(args: tuple) -> tuple:
     """(sa, d) with this thread's own work arrays (a block of signal samples)."""
     sa, d = args
-    work = ("v", "iconv", "w", "vs", "ie", "V", "Fv", "Fi", "Fw", "Gv", "Gi")
-    return private_scratch(sa), d._replace(**{f: fresh_zeros(getattr(d, f)) for f in work})
+    return private_scratch(sa), d._replace(**{f: fresh_zeros(getattr(d, f)) for f in DYN_WORK})
 
 
 LINE_DYNAMICS = ('"all"', '"none"', "a list of branch names", '{"cutoff_hz": f}')
+
+
+def parse_line_dynamics(text: str):
+    """The ``line_dynamics`` of a text form (the CLI's ``--line-dynamics``): "all", "none",
+    "cutoff:HZ" ({"cutoff_hz": HZ}) or branch names separated by commas (a list)."""
+    if text in ("all", "none"):
+        return text
+    if text.startswith("cutoff:"):
+        try:
+            return {"cutoff_hz": float(text.split(":", 1)[1])}
+        except ValueError:
+            raise InputError(f"line dynamics cutoff:HZ needs a number, got {text!r}") from None
+    names = [b.strip() for b in text.split(",") if b.strip()]
+    if not names:
+        raise InputError(f'line dynamics: give "all", "none", "cutoff:HZ" or branch names, got {text!r}')
+    return names
 
 
 def branch_dynamic(case, line_dynamics, C: np.ndarray, fixed: np.ndarray) -> np.ndarray:

@@ -51,9 +51,9 @@ def scenario_params(args) -> dict:
 
 def line_dynamics(args):
     """The dynamic network's ``line_dynamics`` of ``--line-dynamics`` (all, none, cutoff:HZ)."""
-    from gridforming.cli import _line_dynamics
+    from gridforming.dynamic import parse_line_dynamics
 
-    return _line_dynamics(args.line_dynamics)
+    return parse_line_dynamics(args.line_dynamics)
 
 
 def dynamic_form(system, args, fault_buses):

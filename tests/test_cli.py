@@ -9,6 +9,7 @@ import h5py
 import numpy as np
 import pytest
 
+import gridforming as gf
 from gridforming.cli import main
 
 
@@ -49,6 +50,26 @@ def test_exit_codes(tmp_path, capsys):
     with pytest.raises(SystemExit) as ei:  # argparse usage error
         main(["run", "paper-smib", "--out", str(out)])
     assert ei.value.code == 2
+
+
+def test_line_dynamics_option(tmp_path, capsys):
+    """--line-dynamics in its text forms; a bad one is an input error (exit code 2) that says
+    what is accepted."""
+    from gridforming.dynamic import parse_line_dynamics
+
+    assert parse_line_dynamics("all") == "all" and parse_line_dynamics("none") == "none"
+    assert parse_line_dynamics("cutoff:5000") == {"cutoff_hz": 5000.0}
+    assert parse_line_dynamics(" l1, l2 ,") == ["l1", "l2"]
+    out = tmp_path / "ld.h5"
+    base = ["run", "paper-smib", "--controller", "dvoc", "--network", "dynamic", "--solver", "rodas4",
+            "--t-end", "0.05", "--quiet", "--out", str(out)]
+    assert main([*base, "--line-dynamics", "cutoff:abc"]) == 2
+    assert "cutoff:HZ needs a number" in capsys.readouterr().err
+    assert main([*base, "--line-dynamics", ","]) == 2
+    assert 'give "all", "none", "cutoff:HZ" or branch names' in capsys.readouterr().err
+    assert main([*base, "--line-dynamics", "none", "--run-id", "qs"]) == 0
+    run = gf.open_run(out, "qs")
+    assert run.meta["line_dynamics"] == "none" and run.status == "complete"
 
 
 def test_console_script_installed():
