@@ -33,7 +33,7 @@ from .solvers.rosenbrock import register_entry, ros_core
 
 DaeArrays = namedtuple("DaeArrays", [
     "nx", "nB", "Yp", "Yi", "Yx", "posA", "posB", "posC", "const_pos", "const_val",
-    "Fv", "Fi", "Fw", "Gv", "Gi", "VB", "Jxx", "Jxi", "ns",
+    "Fv", "Fi", "Fw", "Gv", "Gi", "VB", "Jxx", "Jxi", "ns", "dropped",
 ])
 
 
@@ -104,8 +104,12 @@ def dae_jac_kernel(t, z, vals, args):
                     val += m0
                 elif q == 1:
                     val += m1
-                vals[dae.posA[k, p * NS + q]] = val if on else 0.0
-            if dae.posB[k, 2 * p] >= 0:
+                pa = dae.posA[k, p * NS + q]
+                if pa >= 0:
+                    vals[pa] = val if on else 0.0
+                elif on and val != 0.0:  # outside the probed pattern: the routine redoes it
+                    dae.dropped[0] += 1
+            if dae.posB[k, 2 * p] >= 0:  # (the coupling columns are kept whole)
                 vals[dae.posB[k, 2 * p]] = -m0 if on else 0.0
                 vals[dae.posB[k, 2 * p + 1]] = -m1 if on else 0.0
 
@@ -124,7 +128,20 @@ def dae_jac_kernel_py(t, z, vals, args):
 
 class CompiledForm:
     """Shared solver-facing part of a compiled DAE form (``n``, ``pattern``, ``mass_diag``,
-    ``args`` and ``kernels()`` = (F kernel, Jacobian kernel) set by the subclass)."""
+    ``args`` and ``kernels()`` = (F kernel, Jacobian kernel) set by the subclass).
+
+    The converter blocks of the pattern are the probed ones (:meth:`System.block_pattern`)
+    unless ``full_blocks``; the Jacobian kernel counts in ``arrays.dropped`` the evaluations of
+    an entry outside the pattern that turned nonzero (:meth:`dropped`)."""
+
+    full_blocks = True
+
+    def dropped(self) -> int:
+        """Entries outside the pattern found nonzero since :meth:`clear_dropped`."""
+        return int(self.arrays.dropped[0])
+
+    def clear_dropped(self) -> None:
+        self.arrays.dropped[0] = 0
 
     def problem(self) -> Problem:
         """The solver-facing description: kernels, fixed pattern, 0/1 mass diagonal."""
@@ -137,17 +154,34 @@ class CompiledForm:
         self.python_kernels()[0](float(t), np.ascontiguousarray(z, float), dz, self.args)
         return dz
 
-    def jacobian(self, t: float, z: np.ndarray) -> sp.csc_matrix:
+    def jacobian(self, t: float, z: np.ndarray, check: bool = True) -> sp.csc_matrix:
+        """dF/dz at (t, z) in the form's pattern; an error if a converter entry outside it is
+        nonzero there (build the form with ``full_blocks=True``), unless ``check`` is False (for
+        a caller that reads only the network rows)."""
         vals = np.zeros(len(self.pattern[1]))
+        before = self.dropped()
         self.python_kernels()[1](float(t), np.ascontiguousarray(z, float), vals, self.args)
+        if check and self.dropped() != before:
+            raise InputError(f"the Jacobian at t = {t:g} s has nonzero converter entries outside "
+                             "the probed pattern; build the form with full_blocks=True")
         indptr, indices, n = self.pattern
         return sp.csc_matrix((vals, indices, indptr), shape=(n, n))
+
+
+def _dae_block_mask(system) -> np.ndarray:
+    """(nc, NS, NS) where the DAE's converter block can be nonzero: the blocks' probed pattern
+    (:meth:`System.block_pattern`) and, in the columns of the converter voltage, the coupling
+    through the port current (Jxi y_c)."""
+    mA, mI = system.block_pattern()
+    keep = mA.copy()
+    keep[:, :, :2] |= mI.any(axis=2)[:, :, None]
+    return keep
 
 
 class DaeForm(CompiledForm):
     """Pattern, positions and compiled arguments of a system's DAE (one topology)."""
 
-    def __init__(self, system):
+    def __init__(self, system, full_blocks: bool = False):
         if system.sa.adj:
             raise InputError("the DAE form is not available for the `network` gradient mode "
                              "(its Jacobian is dense by construction)")
@@ -164,14 +198,17 @@ class DaeForm(CompiledForm):
         off = sa.off.astype(np.int64)
         jb = a.pcc_b.astype(np.int64)
         R, C, KIND, KK, ENT, VAL = [], [], [], [], [], []  # kind 0: A, 1: B, 2: constant
+        self.full_blocks = bool(full_blocks)
+        keepA = None if full_blocks else _dae_block_mask(system)
 
-        def put(r, c, kind, k, ent, val):
-            R.append(r.ravel())
-            C.append(c.ravel())
-            KIND.append(np.full(r.size, kind, np.int64))
-            KK.append(np.broadcast_to(k, r.shape).ravel())
-            ENT.append(np.broadcast_to(ent, r.shape).ravel())
-            VAL.append(np.broadcast_to(val, r.shape).ravel().astype(float))
+        def put(r, c, kind, k, ent, val, keep=None):
+            sel = slice(None) if keep is None else np.broadcast_to(keep, r.shape).ravel()
+            R.append(r.ravel()[sel])
+            C.append(np.broadcast_to(c, r.shape).ravel()[sel])
+            KIND.append(np.full(r.size, kind, np.int64)[sel])
+            KK.append(np.broadcast_to(k, r.shape).ravel()[sel])
+            ENT.append(np.broadcast_to(ent, r.shape).ravel()[sel])
+            VAL.append(np.broadcast_to(val, r.shape).ravel().astype(float)[sel])
 
         for m in np.unique(ns):  # converters with the same number of states, vectorized
             ks = np.flatnonzero(ns == m)
@@ -179,7 +216,8 @@ class DaeForm(CompiledForm):
             q = np.arange(m)[None, None, :]
             o = off[ks][:, None, None]
             kk = ks[:, None, None]
-            put(o + p + 0 * q, o + q + 0 * p, 0, kk, p * NS + q, 0.0)
+            put(o + p + 0 * q, o + q + 0 * p, 0, kk, p * NS + q, 0.0,
+                None if keepA is None else keepA[ks][:, :m, :m])
             ksb = ks[jb[ks] >= 0]
             o = off[ksb][:, None, None]
             jj = jb[ksb][:, None, None]
@@ -229,7 +267,7 @@ class DaeForm(CompiledForm):
             posC=np.zeros(0, np.int64), const_pos=np.asarray(cpos, np.int64),
             const_val=np.asarray(cval, float), Fv=z3.copy(), Fi=z3.copy(), Fw=z3.copy(),
             Gv=z3.copy(), Gi=z3.copy(), VB=np.zeros(nB, complex), Jxx=np.zeros((nc, NS, NS)),
-            Jxi=np.zeros((nc, NS, 2)), ns=ns)
+            Jxi=np.zeros((nc, NS, 2)), ns=ns, dropped=np.zeros(1, np.int64))
         self.n = n
         self.nx = nx
         self.mass_diag = np.concatenate([np.ones(nx), np.zeros(2 * nB)])
@@ -243,7 +281,8 @@ class DaeForm(CompiledForm):
 
     def with_system_arrays(self, sa) -> DaeForm:
         """The same form (pattern, positions) for new parameter rows ``sa`` of the same layout and
-        converter status (the pattern depends on the network and the layout only)."""
+        converter status (the pattern depends on the network, the layout and the probed blocks
+        of the first rows: an entry that new rows make nonzero outside it is counted)."""
         import copy
 
         if sa.active is not self.args[1].active and not np.array_equal(sa.active, self.args[1].active):

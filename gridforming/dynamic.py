@@ -97,6 +97,7 @@ DYN_WORK = ("v", "iconv", "w", "vs", "ie", "V", "Fv", "Fi", "Fw", "Gv", "Gi")
 DynArrays = namedtuple("DynArrays", [
     "nx", "ne", "nn", "fk", "fi", "tk", "ti", "af", "at", "ai", "cf", "ct", "ysc", "cel", "scale",
     "posA", "posI", "const_pos", "const_val", "v0", "mag", "phase", "dw", "t_ref", *DYN_WORK,
+    "dropped",
 ])
 
 
@@ -172,9 +173,17 @@ def dyn_jac_kernel(t, z, vals, args):
         s = d.scale[k]
         for p in range(sa.ns[k]):
             for q in range(sa.ns[k]):
-                vals[d.posA[k, p * NS + q]] = sa.Jxx[k, p, q] if on else 0.0
-            vals[d.posI[k, 2 * p]] = s * sa.Jxi[k, p, 0] if on else 0.0
-            vals[d.posI[k, 2 * p + 1]] = s * sa.Jxi[k, p, 1] if on else 0.0
+                pa = d.posA[k, p * NS + q]
+                if pa >= 0:
+                    vals[pa] = sa.Jxx[k, p, q] if on else 0.0
+                elif on and sa.Jxx[k, p, q] != 0.0:  # outside the probed pattern: redone
+                    d.dropped[0] += 1
+            for q in range(2):
+                pi = d.posI[k, 2 * p + q]
+                if pi >= 0:
+                    vals[pi] = s * sa.Jxi[k, p, q] if on else 0.0
+                elif on and sa.Jxi[k, p, q] != 0.0:
+                    d.dropped[0] += 1
 
 
 @nb.njit(cache=True, nogil=True)
@@ -299,7 +308,7 @@ class DynamicForm(CompiledForm):
     SIGNAL_UNITS = SIGNAL_UNITS
 
     def __init__(self, system, net_state=None, c_reg: float = 1e-3, fault_buses=(),
-                 line_dynamics="all"):
+                 line_dynamics="all", full_blocks: bool = False):
         if system.sa.adj:
             raise InputError("the dynamic network form is not available for the `network` gradient "
                              "mode (it needs the algebraic network's adjoint)")
@@ -309,6 +318,7 @@ class DynamicForm(CompiledForm):
         self.system = system
         self.net_state = st
         self.line_dynamics = line_dynamics  # as given (a form rebuilt after an event passes it on)
+        self.full_blocks = bool(full_blocks)
         sa = system.sa._replace(active=np.asarray(st.conv_on, float).copy(),
                                 n_off=np.int64(np.sum(np.asarray(st.conv_on) == 0.0)))
         self.sa = sa
@@ -474,22 +484,25 @@ class DynamicForm(CompiledForm):
         ns_k = np.asarray(system.ns, np.int64)
         off_k = np.asarray(sa.off, np.int64)
         vr, vc, vk, ve, vkind = [], [], [], [], []
+        mA, mI = (None, None) if full_blocks else system.block_pattern()
         for m in np.unique(ns_k):
             ks = np.flatnonzero(ns_k == m)
             P, Q = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
             P, Q = P.ravel(), Q.ravel()
-            vr.append((off_k[ks][:, None] + P).ravel())
-            vc.append((off_k[ks][:, None] + Q).ravel())
-            vk.append(np.repeat(ks, m * m))
-            ve.append(np.tile(P * NS + Q, len(ks)))
-            vkind.append(np.zeros(len(ks) * m * m, np.int64))
+            keep = (slice(None) if mA is None else mA[ks][:, :m, :m].reshape(len(ks), -1).ravel())
+            vr.append((off_k[ks][:, None] + P).ravel()[keep])
+            vc.append((off_k[ks][:, None] + Q).ravel()[keep])
+            vk.append(np.repeat(ks, m * m)[keep])
+            ve.append(np.tile(P * NS + Q, len(ks))[keep])
+            vkind.append(np.zeros(len(ks) * m * m, np.int64)[keep])
             P2, Q2 = np.meshgrid(np.arange(m), np.arange(2), indexing="ij")
             P2, Q2 = P2.ravel(), Q2.ravel()
-            vr.append((off_k[ks][:, None] + P2).ravel())
-            vc.append((eb + 2 * cel[ks][:, None] + Q2).ravel())
-            vk.append(np.repeat(ks, 2 * m))
-            ve.append(np.tile(2 * P2 + Q2, len(ks)))
-            vkind.append(np.ones(len(ks) * 2 * m, np.int64))
+            keep = (slice(None) if mI is None else mI[ks][:, :m, :].reshape(len(ks), -1).ravel())
+            vr.append((off_k[ks][:, None] + P2).ravel()[keep])
+            vc.append((eb + 2 * cel[ks][:, None] + Q2).ravel()[keep])
+            vk.append(np.repeat(ks, 2 * m)[keep])
+            ve.append(np.tile(2 * P2 + Q2, len(ks))[keep])
+            vkind.append(np.ones(len(ks) * 2 * m, np.int64)[keep])
         cat = (lambda L: np.concatenate(L).astype(np.int64) if L else np.zeros(0, np.int64))  # noqa: E731
         vr, vc, vk, ve, vkind = cat(vr), cat(vc), cat(vk), cat(ve), cat(vkind)
         Cc = Cm.tocoo()
@@ -526,7 +539,8 @@ class DynamicForm(CompiledForm):
             phase=np.asarray(st.src_phase, float).copy(), dw=np.asarray(st.src_dw, float).copy(),
             t_ref=np.asarray(st.src_t_ref, float).copy(),
             v=c(nc), iconv=c(nc), w=c(nc), vs=c(len(src)), ie=c(ne), V=c(nn),
-            Fv=z3.copy(), Fi=z3.copy(), Fw=z3.copy(), Gv=z3.copy(), Gi=z3.copy())
+            Fv=z3.copy(), Fi=z3.copy(), Fw=z3.copy(), Gv=z3.copy(), Gi=z3.copy(),
+            dropped=np.zeros(1, np.int64))
         self.args = (sa, self.arrays)
         self.n, self.nx, self.n_elements, self.n_nodes = n, nx, ne, nn
         self.mass_diag = np.concatenate([np.ones(nx), np.repeat(dyn_el.astype(float), 2),
@@ -550,7 +564,7 @@ class DynamicForm(CompiledForm):
             return
         z = np.zeros(self.n)
         z[:self.nx] = self.system.x0  # nonzero converter voltages for the controller kernels
-        A = self.jacobian(0.0, z)[a][:, a].tocsc()
+        A = self.jacobian(0.0, z, check=False)[a][:, a].tocsc()
         try:
             spla.splu(A)
         except RuntimeError:
@@ -581,7 +595,7 @@ class DynamicForm(CompiledForm):
         if self.n == nx:
             return z
         F0 = self.residual(t, z)[nx:]
-        A = self.jacobian(t, z)[nx:, nx:].tocsc()
+        A = self.jacobian(t, z, check=False)[nx:, nx:].tocsc()
         try:
             y = spla.splu(A).solve(-F0)
         except RuntimeError as exc:
@@ -601,7 +615,7 @@ class DynamicForm(CompiledForm):
         if len(a) == 0:
             return z
         F = self.residual(t, z)[a]
-        A = self.jacobian(t, z)[a][:, a].tocsc()
+        A = self.jacobian(t, z, check=False)[a][:, a].tocsc()
         z[a] -= spla.splu(A).solve(F)
         return z
 

@@ -209,7 +209,8 @@ def _linearize_dynamic(system, z, t: float, fault_buses=(), line_dynamics="all")
     the mass-0 ones (resistive elements, uncharged nodes) are eliminated."""
     from .dynamic import DynamicForm
 
-    dyn = DynamicForm(system, fault_buses=fault_buses, line_dynamics=line_dynamics)
+    dyn = DynamicForm(system, fault_buses=fault_buses, line_dynamics=line_dynamics,
+                      full_blocks=True)  # at any state: no probed pattern
     if z is None:
         z = dyn.initial_state(system.x0, t)
     z = np.asarray(z, float).copy()

@@ -56,6 +56,8 @@ SysArrays = namedtuple(
                   "k_rhs", "k_cot", "k_jac", "k_jacx", "k_energy"]
 )
 NET_CACHE_SIZE = 16  # full network builds kept per system (System._built)
+# perturbation scales of System.block_pattern's probe states (0: the dispatch state itself)
+BLOCK_PROBES = (0.0, 0.01, 0.1, 0.3, 1.0, 1.0, 3.0)
 Buf = namedtuple("Buf", ["v", "isys", "iconv", "w", "g", "h", "VB", "vs", "work", "tmp"])
 
 
@@ -469,6 +471,36 @@ class System:
         """
         Fv, Fi, Fw, Gv, Gi = self.blocks(t, x)
         return self.sa.Jxx.copy(), self.sa.Jxi.copy(), self.ns, (Fw, Gv, Gi)
+
+    def block_pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where the converter blocks can be nonzero with the current parameter rows: (Jxx != 0,
+        Jxi != 0) at any of the probe states (the dispatch state, and random states around it
+        with perturbations up to the states' own size plus 1 pu, so that limiters switch).  The
+        sparse Jacobian patterns of the DAE and dynamic forms are built from it; their kernels
+        count any entry outside it that turns nonzero, and the routine then redoes the segment
+        with full blocks (:mod:`gridforming.routine.forms`), so a probe that missed an entry
+        costs time, never accuracy."""
+        hit = self.__dict__.get("_block_pattern")
+        if hit is not None and hit[0] is self.sa.P:
+            return hit[1]
+        rng = np.random.default_rng(20261217)
+        x0 = np.asarray(self.x0, float)
+        nc, NS = int(self.sa.nc), int(self.sa.Jxx.shape[1])
+        mA = np.zeros((nc, NS, NS), bool)
+        mI = np.zeros((nc, NS, 2), bool)
+        self.enable_jacobians()
+        sa = self.sa
+        self.sa = sa._replace(active=np.ones(nc), n_off=np.int64(0))  # every converter's blocks
+        try:
+            for scale in BLOCK_PROBES:
+                x = x0 + scale * (np.abs(x0) + 1.0) * rng.standard_normal(len(x0))
+                Jxx, Jxi, _, _ = self.state_blocks(0.0, x)
+                mA |= ~(Jxx == 0.0)  # NaN counts as nonzero
+                mI |= ~(Jxi == 0.0)
+        finally:
+            self.sa = sa  # the same rows object (the forms' caches key on it)
+        self.__dict__["_block_pattern"] = (self.sa.P, (mA, mI))
+        return mA, mI
 
     def jac_dae(self, t: float, x: np.ndarray) -> sp.csr_matrix:
         """Sparse dF/dz of the DAE at (t, x) (V_B consistent with x)."""

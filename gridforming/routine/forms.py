@@ -63,30 +63,43 @@ class DaeForm(Form):
 
     def integrate(self, t0, t1, x, t_out, h0):
         s = self.system
-        seg = self.solver.integrate(dae_form(s).problem(), t0, t1, s.dae_state(t0, x), t_out, h0=h0)
+        z0 = s.dae_state(t0, x)
+        seg = _guarded(self.solver, dae_form(s), t0, t1, z0, t_out, h0)
+        if seg is None:  # an entry outside the probed block pattern: this segment again, with
+            # full blocks (per segment, so that a run's result never depends on earlier runs)
+            seg = _guarded(self.solver, dae_form(s, full_blocks=True), t0, t1, z0, t_out, h0)
         seg.x_out = seg.x_out[:, : s.nx]
         seg.x_end = seg.x_end[: s.nx]
         return seg
 
 
-def dae_form(system):
-    """The DAE form of the system's current network and parameters.  Its pattern depends on the
-    network only: a change of the parameter rows keeps the pattern and swaps the arguments.  The
-    forms of the last few networks are kept (a prepared model returns to its first network at
-    every run)."""
+def _guarded(solver, form, t0, t1, z0, t_out, h0):
+    """The segment, or None when the form's Jacobian had a nonzero outside its pattern (the
+    segment must be redone with full converter blocks)."""
+    form.clear_dropped()
+    seg = solver.integrate(form.problem(), t0, t1, z0, t_out, h0=h0)
+    return None if form.dropped() and not form.full_blocks else seg
+
+
+def dae_form(system, full_blocks: bool = False):
+    """The DAE form of the system's current network and parameters, with the probed converter
+    blocks (or full ones).  Its pattern depends on the network and on those blocks: a change of
+    the parameter rows keeps the pattern and swaps the arguments.  The forms of the last few
+    networks are kept (a prepared model returns to its first network at every run)."""
     from ..dae import DaeForm as _Dae
 
     system.enable_jacobians()  # before system.sa is kept as the cache key
     cache = system.__dict__.setdefault("_dae_forms", {})
     a = system.net.arrays
-    hit = cache.pop(id(a), None)  # re-inserted below: the most recently used last
+    key = (id(a), bool(full_blocks))
+    hit = cache.pop(key, None)  # re-inserted below: the most recently used last
     if hit is None or hit[0] is not a:
         if len(cache) >= 4:
             cache.pop(next(iter(cache)))
-        hit = (a, system.sa, _Dae(system))
+        hit = (a, system.sa, _Dae(system, full_blocks=full_blocks))
     elif hit[1] is not system.sa:
         hit = (a, system.sa, hit[2].with_system_arrays(system.sa))
-    cache[id(a)] = hit
+    cache[key] = hit
     return hit[2]
 
 
@@ -131,7 +144,14 @@ class DynamicNetworkForm(Form):
                          f"entries, got shape {x.shape}")
 
     def integrate(self, t0, t1, x, t_out, h0):
-        return self.solver.integrate(self.dyn.problem(), t0, t1, x, t_out, h0=h0)
+        seg = _guarded(self.solver, self.dyn, t0, t1, x, t_out, h0)
+        if seg is None:  # an entry outside the probed block pattern: this segment with full blocks
+            from ..dynamic import DynamicForm
+
+            full = DynamicForm(self.system, fault_buses=self.fault_buses,
+                               line_dynamics=self.line_dynamics, full_blocks=True)
+            seg = _guarded(self.solver, full, t0, t1, x, t_out, h0)
+        return seg
 
     def signals(self, ts, X, out=None):
         return self.dyn.signals(ts, X, out)
