@@ -9,7 +9,6 @@ import pytest
 
 import gridforming as gf
 from gridforming.dae import DaeForm
-from gridforming.dynamic import DynamicForm
 from gridforming.routine import forms
 from gridforming.system import System
 
