@@ -26,14 +26,18 @@ def test_the_child_s_share_fills_the_cache_the_check_reads():
     """After one short lc integration the Rosenbrock entry is in numba's cache: the cold check
     reads the index numba writes (it would say cold forever if numba's layout changed).  The
     entry may have been compiled earlier in this process and its files removed since (another
-    process's cache check), so it is saved again as numba saves a fresh compile."""
+    process's cache check), so it is saved again as numba saves a fresh compile; an entry loaded
+    from the cache has no object code to save, and its files were just read."""
     from gridforming import dae
 
     case = gf.load_case("paper-smib")
     assert warmup.integrate_once(case, ["dvoc"], [("lc", "algebraic")]) == 1
     assert dae._rodas4_dae.overloads
     for sig, cres in dae._rodas4_dae.overloads.items():
-        dae._rodas4_dae._cache.save_overload(sig, cres)
+        try:
+            dae._rodas4_dae._cache.save_overload(sig, cres)
+        except RuntimeError:  # loaded from the cache (no object code to save): its files exist
+            pass
     assert not warmup.cache_is_cold()
 
 
