@@ -131,8 +131,9 @@ class CompiledForm:
     ``args`` and ``kernels()`` = (F kernel, Jacobian kernel) set by the subclass).
 
     The converter blocks of the pattern are the probed ones (:meth:`System.block_pattern`)
-    unless ``full_blocks``; the Jacobian kernel counts in ``arrays.dropped`` the evaluations of
-    an entry outside the pattern that turned nonzero (:meth:`dropped`)."""
+    unless ``full_blocks`` (None: :meth:`System.full_blocks_by_default`); the Jacobian kernel
+    counts in ``arrays.dropped`` the evaluations of an entry outside the pattern that turned
+    nonzero (:meth:`dropped`)."""
 
     full_blocks = True
 
@@ -181,7 +182,7 @@ def _dae_block_mask(system) -> np.ndarray:
 class DaeForm(CompiledForm):
     """Pattern, positions and compiled arguments of a system's DAE (one topology)."""
 
-    def __init__(self, system, full_blocks: bool = False):
+    def __init__(self, system, full_blocks: bool | None = None):
         if system.sa.adj:
             raise InputError("the DAE form is not available for the `network` gradient mode "
                              "(its Jacobian is dense by construction)")
@@ -198,6 +199,8 @@ class DaeForm(CompiledForm):
         off = sa.off.astype(np.int64)
         jb = a.pcc_b.astype(np.int64)
         R, C, KIND, KK, ENT, VAL = [], [], [], [], [], []  # kind 0: A, 1: B, 2: constant
+        if full_blocks is None:
+            full_blocks = system.full_blocks_by_default()
         self.full_blocks = bool(full_blocks)
         keepA = None if full_blocks else _dae_block_mask(system)
 

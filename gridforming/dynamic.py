@@ -308,7 +308,7 @@ class DynamicForm(CompiledForm):
     SIGNAL_UNITS = SIGNAL_UNITS
 
     def __init__(self, system, net_state=None, c_reg: float = 1e-3, fault_buses=(),
-                 line_dynamics="all", full_blocks: bool = False):
+                 line_dynamics="all", full_blocks: bool | None = None):
         if system.sa.adj:
             raise InputError("the dynamic network form is not available for the `network` gradient "
                              "mode (it needs the algebraic network's adjoint)")
@@ -318,6 +318,8 @@ class DynamicForm(CompiledForm):
         self.system = system
         self.net_state = st
         self.line_dynamics = line_dynamics  # as given (a form rebuilt after an event passes it on)
+        if full_blocks is None:
+            full_blocks = system.full_blocks_by_default()
         self.full_blocks = bool(full_blocks)
         sa = system.sa._replace(active=np.asarray(st.conv_on, float).copy(),
                                 n_off=np.int64(np.sum(np.asarray(st.conv_on) == 0.0)))

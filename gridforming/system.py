@@ -58,6 +58,9 @@ SysArrays = namedtuple(
 NET_CACHE_SIZE = 16  # full network builds kept per system (System._built)
 # perturbation scales of System.block_pattern's probe states (0: the dispatch state itself)
 BLOCK_PROBES = (0.0, 0.01, 0.1, 0.3, 1.0, 1.0, 3.0)
+# converters from which the stiff forms use the probed blocks by default: below, the LU of W is
+# cheap anyway and the probe's compiled block kernel (about 10 s on a first run) would not pay
+SPARSE_BLOCKS_MIN_CONVERTERS = 50
 Buf = namedtuple("Buf", ["v", "isys", "iconv", "w", "g", "h", "VB", "vs", "work", "tmp"])
 
 
@@ -471,6 +474,11 @@ class System:
         """
         Fv, Fi, Fw, Gv, Gi = self.blocks(t, x)
         return self.sa.Jxx.copy(), self.sa.Jxi.copy(), self.ns, (Fw, Gv, Gi)
+
+    def full_blocks_by_default(self) -> bool:
+        """Whether the stiff forms keep full converter blocks unless told otherwise (fewer than
+        SPARSE_BLOCKS_MIN_CONVERTERS converters)."""
+        return int(self.sa.nc) < SPARSE_BLOCKS_MIN_CONVERTERS
 
     def block_pattern(self) -> tuple[np.ndarray, np.ndarray]:
         """Where the converter blocks can be nonzero with the current parameter rows: (Jxx != 0,

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import gridforming as gf
+import gridforming.system as system_module
 from gridforming.dae import DaeForm
 from gridforming.routine import forms
 from gridforming.system import System
@@ -41,8 +42,10 @@ def test_sparse_dae_jacobian_equals_the_independent_assembly():
     entry in Python) at off-equilibrium states, and the form's pattern is smaller than full."""
     case = gf.load_case("cigre-mv-der")
     sysm = System(case, "dvoc", {"limiter": "saturation"}, fidelity="lc")
-    sparse, full = DaeForm(sysm), DaeForm(sysm, full_blocks=True)
+    sparse, full = DaeForm(sysm, full_blocks=False), DaeForm(sysm, full_blocks=True)
     assert len(sparse.pattern[1]) < len(full.pattern[1])
+    # 9 converters: full blocks by default (the probe's compile would not pay on a small case)
+    assert DaeForm(sysm).full_blocks and sysm.full_blocks_by_default()
     rng = np.random.default_rng(5)
     for scale in (0.0, 0.05, 0.5):
         x = sysm.x0 + scale * rng.standard_normal(sysm.nx)
@@ -61,7 +64,7 @@ def test_a_pattern_that_misses_entries_is_caught(monkeypatch):
     case = gf.load_case("cigre-mv-der")
     sysm = System(case, "dvoc", {"limiter": "saturation"}, fidelity="lc")
     monkeypatch.setattr(System, "block_pattern", _diagonal_only)
-    form = DaeForm(sysm)
+    form = DaeForm(sysm, full_blocks=False)
     with pytest.raises(gf.InputError, match="outside the probed pattern"):
         form.jacobian(0.0, sysm.dae_state(0.0, sysm.x0))
     assert form.dropped() > 0
@@ -78,6 +81,7 @@ def test_a_segment_outside_the_pattern_is_redone_with_full_blocks(monkeypatch, n
     bus = case.buses.names[5]
     kw = dict(fidelity="lc", network=network, t_end=0.3, solver="rodas4", rtol=1e-6, atol=1e-8,
               events=[gf.BusFault(0.1, bus, x=1e-3, duration=0.05)], progress=False, run_id="r")
+    monkeypatch.setattr(system_module, "SPARSE_BLOCKS_MIN_CONVERTERS", 0)  # probed blocks here
     ref = gf.simulate(case, "dvoc", {"limiter": "saturation"}, **kw)
     calls = []
     orig = forms._guarded

@@ -64,7 +64,7 @@ class DaeForm(Form):
     def integrate(self, t0, t1, x, t_out, h0):
         s = self.system
         z0 = s.dae_state(t0, x)
-        seg = _guarded(self.solver, dae_form(s), t0, t1, z0, t_out, h0)
+        seg = _guarded(self.solver, dae_form(s, None), t0, t1, z0, t_out, h0)
         if seg is None:  # an entry outside the probed block pattern: this segment again, with
             # full blocks (per segment, so that a run's result never depends on earlier runs)
             seg = _guarded(self.solver, dae_form(s, full_blocks=True), t0, t1, z0, t_out, h0)
@@ -81,16 +81,19 @@ def _guarded(solver, form, t0, t1, z0, t_out, h0):
     return None if form.dropped() and not form.full_blocks else seg
 
 
-def dae_form(system, full_blocks: bool = False):
+def dae_form(system, full_blocks: bool | None = None):
     """The DAE form of the system's current network and parameters, with the probed converter
-    blocks (or full ones).  Its pattern depends on the network and on those blocks: a change of
-    the parameter rows keeps the pattern and swaps the arguments.  The forms of the last few
-    networks are kept (a prepared model returns to its first network at every run)."""
+    blocks or full ones (None: the system's default, :meth:`System.full_blocks_by_default`).
+    Its pattern depends on the network and on those blocks: a change of the parameter rows
+    keeps the pattern and swaps the arguments.  The forms of the last few networks are kept (a
+    prepared model returns to its first network at every run)."""
     from ..dae import DaeForm as _Dae
 
     system.enable_jacobians()  # before system.sa is kept as the cache key
     cache = system.__dict__.setdefault("_dae_forms", {})
     a = system.net.arrays
+    if full_blocks is None:
+        full_blocks = system.full_blocks_by_default()
     key = (id(a), bool(full_blocks))
     hit = cache.pop(key, None)  # re-inserted below: the most recently used last
     if hit is None or hit[0] is not a:
