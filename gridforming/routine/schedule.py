@@ -79,40 +79,45 @@ def fault_buses(case: Case, prim: list[Event]) -> tuple[int, ...]:
 
 def output_grid(t_end: float, dt_out: float | None, nx: int, times) -> np.ndarray:
     """Uniform samples every ``dt_out`` (default 1 ms, coarser for very large systems so that at
-    most :data:`MAX_OUTPUT_VALUES` state values are kept) plus the event instants."""
+    most :data:`MAX_OUTPUT_VALUES` state values are kept) plus the event instants.  An event
+    instant replaces a uniform sample within 1e-9 dt_out of it (k dt_out and t_event may differ
+    in the last bit: two samples 1e-16 s apart would show both sides); t_end is always a sample."""
     uniform, dt_out, ulist = _uniform(t_end, dt_out, nx if dt_out is None else 0)
     times = list(times)
     tol = 1e-9 * dt_out
     if ulist is not None and len(times) <= 16:
-        return _merged(uniform, ulist, t_end, tol, times)
-    grid = uniform
-    ev = np.asarray(times, float)
-    if len(ev):  # an event instant replaces a uniform sample within round-off of it (k dt_out
-        # and t_event may differ in the last bit: two samples 1e-16 s apart would show both sides)
-        near = np.abs(grid[:, None] - ev[None, :]).min(axis=1) <= tol
-        grid = grid[~near]
-    if not len(grid) or grid[-1] < t_end - 1e-12:
-        grid = np.append(grid, t_end)
-    if len(ev):  # the union of two sorted arrays (np.union1d's values, without its overhead)
-        grid = np.concatenate((grid, ev))
-        grid.sort()
-        keep = np.empty(len(grid), bool)
-        keep[0] = True
-        np.not_equal(grid[1:], grid[:-1], out=keep[1:])
-        grid = grid[keep]
-    if grid[0] < 0 or grid[-1] > t_end:  # sorted: only the ends can lie outside [0, t_end]
-        grid = grid[(grid >= 0) & (grid <= t_end)]
-    return grid.copy() if grid is uniform else grid
+        return _merged_short(ulist, t_end, tol, times)
+    ev = np.unique(np.asarray(times, float))
+    g = np.delete(uniform, _near(uniform, ev, tol)) if len(ev) else uniform
+    if not len(g) or g[-1] < t_end - 1e-12:
+        g = np.append(g, t_end)
+        ev = ev[ev != t_end]
+    # a kept sample differs from every instant (|g - e| > tol), so the union is an insertion
+    if len(ev):
+        g = np.insert(g, np.searchsorted(g, ev), ev)
+    if g[0] < 0 or g[-1] > t_end:  # sorted: only the ends can lie outside [0, t_end]
+        g = g[(g >= 0) & (g <= t_end)]
+    return g.copy() if g is uniform else g
+
+
+def _near(grid: np.ndarray, ev: np.ndarray, tol: float) -> np.ndarray:
+    """Indices of the samples of the sorted ``grid`` within ``tol`` of an instant of ``ev``: the
+    exact test |g - e| <= tol on the samples in [e - 2 tol, e + 2 tol] (a few per instant)."""
+    lo = np.searchsorted(grid, ev - 2 * tol, "left")
+    cnt = np.searchsorted(grid, ev + 2 * tol, "right") - lo
+    k = np.repeat(np.arange(len(ev)), cnt)
+    j = np.repeat(lo - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
+    return j[np.abs(grid[j] - ev[k]) <= tol]
 
 
 _UNIFORM: dict = {}  # (t_end, dt_out, nx) -> the uniform grid, for a sweep's repeated runs
 UNIFORM_KEEP = 100_000  # samples: a grid up to this size is kept
-SHORT_GRID = 400  # samples: a shorter grid is merged with the event instants in Python lists
+SHORT_GRID = 400  # samples: a grid up to this size is merged with the event instants in lists
 
 
 def _uniform(t_end: float, dt_out, nx: int) -> tuple[np.ndarray, float, list | None]:
-    """The uniform part of :func:`output_grid` (read-only), the sampling step and the samples as
-    a list (None for a grid longer than UNIFORM_KEEP, which is not kept either)."""
+    """The uniform part of :func:`output_grid` (read-only; kept up to UNIFORM_KEEP samples), the
+    sampling step and, for a grid of at most SHORT_GRID samples, the samples as a list."""
     key = (t_end, type(dt_out), dt_out, nx)
     try:
         hit = _UNIFORM.get(key)
@@ -136,7 +141,7 @@ def _uniform(t_end: float, dt_out, nx: int) -> tuple[np.ndarray, float, list | N
     grid.setflags(write=False)
     if len(grid) > UNIFORM_KEEP:
         return grid, dt_out, None
-    out = (grid, dt_out, grid.tolist())
+    out = (grid, dt_out, grid.tolist() if len(grid) <= SHORT_GRID else None)
     if key is not None:
         if len(_UNIFORM) >= 32:
             _UNIFORM.pop(next(iter(_UNIFORM)))
@@ -144,11 +149,9 @@ def _uniform(t_end: float, dt_out, nx: int) -> tuple[np.ndarray, float, list | N
     return out
 
 
-def _merged(uniform: np.ndarray, ulist: list, t_end: float, tol: float, times: list) -> np.ndarray:
-    """:func:`output_grid` for a few event instants, the samples to drop found by bisection in
-    the uniform samples' list: the same values (a sample k dt_out with |k dt_out - t_e| <= tol is
-    dropped; t_end appended if missing; the union with the instants; [0, t_end] kept) with a
-    few numpy calls, in Python lists for a short grid."""
+def _merged_short(ulist: list, t_end: float, tol: float, times: list) -> np.ndarray:
+    """:func:`output_grid` of a short grid and a few event instants, in Python lists (fewer numpy
+    calls per run in a sweep): the same values."""
     ev = sorted(set(float(e) for e in times))
     drop = set()
     for e in ev:  # the samples within tol of e lie in [e - 2 tol, e + 2 tol]
@@ -157,17 +160,6 @@ def _merged(uniform: np.ndarray, ulist: list, t_end: float, tol: float, times: l
             if abs(ulist[j] - e) <= tol:
                 drop.add(j)
             j += 1
-    # a kept sample differs from every instant (|g - e| > tol), so the union is a merge
-    if len(ulist) > SHORT_GRID:
-        g = np.delete(uniform, sorted(drop)) if drop else uniform
-        if not len(g) or g[-1] < t_end - 1e-12:
-            g = np.append(g, t_end)
-            ev = [e for e in ev if e != t_end]
-        if ev:
-            g = np.insert(g, np.searchsorted(g, ev), ev)
-        if g[0] < 0 or g[-1] > t_end:
-            g = g[(g >= 0) & (g <= t_end)]
-        return g.copy() if g is uniform else g
     out, start = [], 0
     for k in sorted(drop):
         out += ulist[start:k]
@@ -176,7 +168,7 @@ def _merged(uniform: np.ndarray, ulist: list, t_end: float, tol: float, times: l
     if not out or out[-1] < t_end - 1e-12:
         out.append(t_end)
         ev = [e for e in ev if e != t_end]
-    out += ev
+    out += ev  # a kept sample differs from every instant: the union is a merge
     out.sort()
     while out and out[-1] > t_end:
         out.pop()
