@@ -94,7 +94,9 @@ def _notes(result) -> list[str]:
     L.append("one RHS evaluation (gridforming.system.system_rhs, best of 7 batches):")
     for ctrl, d in result["rhs"].items():
         L.append(f"  {ctrl:<8} N = {d['N']}: {d['ns_per_conv']:.1f} ns per converter "
-                 f"(network solve part {d['network_part_ns_per_conv']:.1f} ns; LU nnz {d['lu_nnz']}); "
+                 f"(network solve part {d['network_part_ns_per_conv']:.1f} ns, of which the two triangular "
+                 f"solves alone {d.get('triangular_solves_ns_per_conv', float('nan')):.1f} ns; "
+                 f"LU nnz {d['lu_nnz']}); "
                  f"numpy baseline RHS {d['numpy_baseline_ns_per_conv']:.0f} ns per converter")
     comp = result.get("compile")
     if comp:

@@ -78,6 +78,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 import gridforming as gf  # noqa: E402
+from gridforming.network.algebraic import lu_tri  # noqa: E402
 from gridforming.system import _ports, system_rhs  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # studies/, also when this file is loaded by path
@@ -199,11 +200,16 @@ def rhs_timing(case, ctrl: str) -> dict:
     arr, sa, buf = s.net.arrays, s.sa, s.buf
     t_rhs, ncalls = bc.time_calls(lambda: system_rhs(0.0, x, dx, arr, sa, buf))
     t_net, _ = bc.time_calls(lambda: _ports(0.0, x, arr, sa, buf))
+    # the network's two triangular solves alone, on their own (the RHS's floor on one core)
+    y = np.full(arr.nB, 1e-3 + 0j)
+    t_tri, _ = bc.time_calls(lambda: lu_tri(arr.nB, arr.Lp, arr.Li, arr.Lx, arr.Up, arr.Ui, arr.Ux,
+                                            arr.Ud, arr.sym, y))
     base = NumpyBaseline(case, ctrl, s.P)
     fb = base.rhs(base.factorize(1.0))
     t_np, _ = bc.time_calls(lambda: fb(0.0, x))
     return {"N": n, "ns_per_conv": t_rhs / n * 1e9, "calls_per_batch": ncalls,
             "network_part_ns_per_conv": t_net / n * 1e9,
+            "triangular_solves_ns_per_conv": t_tri / n * 1e9,
             "numpy_baseline_ns_per_conv": t_np / n * 1e9, "lu_nnz": int(s.net.nnz_lu)}
 
 
