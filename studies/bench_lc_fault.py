@@ -12,7 +12,9 @@ The issue's fleet scenario (issue 12, item 5): ``cigre-mv-der``, every converter
 * the modes inside the fault: the system with the fault applied is linearized at the state
   2/3 of the way through the fault (``gridforming.small_signal``, DAE form; that state is not
   an equilibrium, the linearization is the local one), with the fastest mode, the least damped
-  mode above ``--fast-hz`` and the states that participate most in it.
+  mode above ``--fast-hz`` and the states that participate most in it; and at the state
+  ``--onset`` after the fault's onset, with the mode of largest real part (a positive one is a
+  local instability: growth the solver must follow, not a numerical failure).
 
 Why: a run's step count is set by what the solver must resolve.  The report's verdict compares
 each limiter's fault steps with those of saturation alone and names the least damped fast mode
@@ -58,6 +60,8 @@ def parse_args(argv=None):
     p.add_argument("--dt-out", type=float, default=1e-3, help="output grid step, s")
     p.add_argument("--fast-hz", type=float, default=1000.0,
                    help="modes above this frequency count as fast (Hz)")
+    p.add_argument("--onset", type=float, default=5e-5,
+                   help="also linearize this long after the fault's onset, s")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--out", type=Path, default=OUT_DIR)
     a = p.parse_args(argv)
@@ -85,7 +89,10 @@ def fault_modes(case, args, params: dict, fault, x: np.ndarray, t: float) -> dic
     f = np.abs(lam.imag) / (2 * np.pi)
     zeta = -lam.real / np.maximum(np.abs(lam), 1e-300)
     fast = np.flatnonzero(f > args.fast_hz)
-    out = {"max_abs_lambda": float(np.abs(lam).max()), "max_real": float(lam.real.max())}
+    k = int(np.argmax(lam.real))
+    out = {"max_abs_lambda": float(np.abs(lam).max()), "max_real": float(lam.real[k]),
+           "max_real_f_hz": float(f[k]),
+           "max_real_states": [ss.state_names[j] for j in np.argsort(-ss.participation[:, k])[:4]]}
     if len(fast):
         i = fast[np.argmin(zeta[fast])]
         top = np.argsort(-ss.participation[:, i])[:4]
@@ -125,17 +132,28 @@ def bench_limiter(case, args, limiter: str, fault) -> dict:
     inside = run(t_in)
     if inside.status == "complete":
         row["modes"] = fault_modes(case, args, params, fault, inside.x[-1], t_in)
+    t_on = args.t_fault + args.onset
+    onset = run(t_on)
+    if onset.status == "complete":
+        row["onset_modes"] = fault_modes(case, args, params, fault, onset.x[-1], t_on)
     return row
 
 
-def verdict(rows: list[dict]) -> list[str]:
-    """What the measurements say, computed from them."""
+def verdict(rows: list[dict], duration: float) -> list[str]:
+    """What the measurements say, computed from them.  A mode at the fault's onset counts as
+    unstable when it would grow by more than e within the fault (Re lambda * duration > 1): the
+    near-zero modes of the common rotation are not."""
     base = next((r for r in rows if r["limiter"] == "saturation" and r["status"] == "complete"), None)
     lines = []
     for r in rows:
         m = r.get("modes", {}).get("least_damped_fast")
         mode = (f"least damped fast mode in the fault {m['f_hz']:.0f} Hz, zeta {m['zeta']:.3f} "
                 f"({', '.join(m['states'])})") if m else "no mode above the fast threshold"
+        on = r.get("onset_modes")
+        if on and on["max_real"] * duration > 1.0:
+            lines.append(f"{r['limiter']}: linearly unstable at the fault's onset: a mode at "
+                         f"{on['max_real_f_hz']:.0f} Hz grows at Re lambda = {on['max_real']:.3g} 1/s "
+                         f"({', '.join(on['max_real_states'])})")
         if r["status"] != "complete":
             lines.append(f"{r['limiter']}: {r['status']} ({r['message']}); {mode}")
             continue
@@ -174,7 +192,7 @@ def main(argv=None) -> int:
                      str(r["rejected"]), str(r["fault_steps"]), bc.fmt(r.get("error")),
                      bc.fmt(r["peak_i_ratio"]), bc.fmt(m.get("max_abs_lambda")),
                      f"{fm['f_hz']:.0f} Hz, zeta {fm['zeta']:.3f}" if fm else "-"])
-    notes = verdict(rows)
+    notes = verdict(rows, args.duration)
     text = "\n".join([*bc.text_table(head, body), "", *notes])
     print("\n" + text)
     md = bc.markdown_report("lc fault by limiter", bc.machine_line(info), head, body, notes, text)
