@@ -139,19 +139,34 @@ def test_lc_p_step_follows_ideal(smib, ctrl):
 
 @pytest.mark.parametrize("ctrl", ["dvoc", "ph-lvoc"])
 def test_bus_fault_limited_lc(mv, ctrl):
-    """Bolted fault (x = 1e-4 pu, 150 ms) at bus 5 of cigre-mv-der: with the saturation and the
-    virtual-impedance limiter every bridge current stays within i_max; without a limiter the
-    run reports the overcurrent as the i_ratio signal (> 1) and in its summary."""
+    """Bolted fault (x = 1e-4 pu, 150 ms) at bus 5 of cigre-mv-der, sampled every 10 us: with the
+    saturation and the virtual-impedance limiter the bridge currents exceed i_max only in the
+    first 2 ms after the onset and the first 0.5 ms after the clearing (the current loop's
+    bandwidth, no limiter bounds the first instant), for a shorter time than with saturation
+    alone; the run records that overcurrent.  Without a limiter the run reports the overcurrent as
+    the i_ratio signal (> 1) and in its summary."""
     fault = [ev.BusFault(t=0.2, bus="5", x=1e-4, duration=0.15)]
-    run = gf.simulate(mv, ctrl, {"limiter": "saturation+virtual-impedance"}, fidelity="lc", t_end=1.0,
-                      solver="rodas4", rtol=1e-5, atol=1e-7, events=fault)
-    i_max = run.params[:, gf.inner.ICOL0 + gf.inner.I_IMAX]
-    assert np.all(np.max(run.signal("i_conv"), axis=0) <= i_max * (1 + 1e-6))
+
+    def limited(limiter):
+        return gf.simulate(mv, ctrl, {"limiter": limiter}, fidelity="lc", t_end=0.4, solver="rodas4",
+                           rtol=1e-5, atol=1e-7, events=fault, dt_out=1e-5)
+
+    def over(r):  # instants at which some bridge current exceeds its i_max
+        i_max = r.params[:, gf.inner.ICOL0 + gf.inner.I_IMAX]
+        return r.t[np.any(r.signal("i_conv") > i_max * (1 + 1e-6), axis=1)]
+
+    run = limited("saturation+virtual-impedance")
+    t_over = over(run)
+    assert len(t_over) and t_over.min() >= 0.2
+    assert np.all(((t_over > 0.2) & (t_over < 0.202)) | ((t_over > 0.35) & (t_over < 0.3505)))
+    assert run.signal("i_ratio").max() < 1.8
+    assert set(run.meta["overcurrent"]) <= set(mv.converters.names) and run.meta["overcurrent"]
+    t_sat = over(limited("saturation"))
+    assert t_sat[t_sat < 0.35].max() > t_over[t_over < 0.35].max() + 1e-3  # VI shortens it
     sat, during = run.signal("sat"), (run.t > 0.2) & (run.t < 0.35)
     assert run.signal("z_vi").max() > 0
     assert sat[run.t < 0.2].max() == 0.0  # not saturated before the fault ...
     assert np.all(sat.max(axis=0) > 0) and sat[during].max() > 0.1  # ... every converter saturates
-    assert run.meta["overcurrent"] == {}
     free = gf.simulate(mv, ctrl, fidelity="lc", t_end=1.0, solver="rodas4", rtol=1e-5, atol=1e-7,
                        events=fault)
     ratio = free.signal("i_ratio")

@@ -342,7 +342,8 @@ def judge(run: Run) -> tuple[str, str]:
 
 def overcurrent(run: Run) -> dict:
     """{converter: {"peak_ratio", "t_s"}} for every converter whose current |i_conv| exceeded its
-    limit i_max (the ``i_ratio`` signal above 1)."""
+    limit i_max (the ``i_ratio`` signal above 1) at an output sample: a peak shorter than the
+    output step can fall between samples (a bolted fault's first millisecond at ``lc``)."""
     if "i_ratio" not in run.signal_names or not len(run.t):
         return {}
     r = run.signals[:, run.signal_names.index("i_ratio"), :]
