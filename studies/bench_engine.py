@@ -200,10 +200,20 @@ def rhs_timing(case, ctrl: str) -> dict:
     arr, sa, buf = s.net.arrays, s.sa, s.buf
     t_rhs, ncalls = bc.time_calls(lambda: system_rhs(0.0, x, dx, arr, sa, buf))
     t_net, _ = bc.time_calls(lambda: _ports(0.0, x, arr, sa, buf))
-    # the network's two triangular solves alone, on their own (the RHS's floor on one core)
-    y = np.full(arr.nB, 1e-3 + 0j)
-    t_tri, _ = bc.time_calls(lambda: lu_tri(arr.nB, arr.Lp, arr.Li, arr.Lx, arr.Up, arr.Ui, arr.Ux,
-                                            arr.Ud, arr.sym, y))
+    # the network's two triangular solves alone, on their own (the RHS's floor on one core); the
+    # right-hand side is reset before every solve (repeated in place, y -> Y_BB^-1 y shrinks
+    # towards denormals and zeros, which the forward pass skips) and the reset's time subtracted
+    y0 = np.full(arr.nB, 1e-3 + 0j)
+    y = y0.copy()
+
+    def tri():
+        y[:] = y0
+        lu_tri(arr.nB, arr.Lp, arr.Li, arr.Lx, arr.Up, arr.Ui, arr.Ux, arr.Ud, arr.sym, y)
+
+    def reset():
+        y[:] = y0
+
+    t_tri = max(bc.time_calls(tri)[0] - bc.time_calls(reset)[0], 0.0)
     base = NumpyBaseline(case, ctrl, s.P)
     fb = base.rhs(base.factorize(1.0))
     t_np, _ = bc.time_calls(lambda: fb(0.0, x))
