@@ -106,6 +106,17 @@ def machine_line(m: dict) -> str:
             f"scipy {m['scipy']}, numba {m['numba']}, gridforming {m['gridforming']}")
 
 
+def apply_onset(system, event, x: np.ndarray, t: float) -> None:
+    """Put ``system`` in the state right after ``event``'s first primitive (a fault's onset):
+    its parameter rows and network, as the routine would at time ``t`` from state ``x``."""
+    from gridforming.events import EventContext
+
+    ctx = EventContext(system, x, t)
+    event.expand()[0].apply(ctx)
+    system.set_params(ctx.P)
+    system.set_network(ctx.net_state)
+
+
 # ---------------------------------------------------------------------------
 # timing
 # ---------------------------------------------------------------------------

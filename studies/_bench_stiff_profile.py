@@ -16,7 +16,6 @@ import scipy.sparse.linalg as spla
 from _bench_stiff_scenario import dynamic_form, make_system, scenario_events
 
 from gridforming.dynamic import dyn_jac_kernel_py, dyn_kernel_py
-from gridforming.events import EventContext
 from gridforming.network.sparse_lu import _numeric
 from gridforming.solvers._lu import PIVOT_TOL, Structure, _build_w, _lu_solve
 from gridforming.solvers.rosenbrock_tableaux import GAMMA, TABLEAU
@@ -90,10 +89,7 @@ def kernel_profile(case, args, bus) -> dict:
     system = make_system(case, args)
     form = dynamic_form(system, args, [bus])
     z = form.initial_state(system.x0)
-    ctx = EventContext(system, z[: system.nx], args.t_fault)
-    scenario_events(args, bus)[0].expand()[0].apply(ctx)
-    system.set_params(ctx.P)
-    system.set_network(ctx.net_state)
+    bc.apply_onset(system, scenario_events(args, bus)[0], z[: system.nx], args.t_fault)
     form = dynamic_form(system, args, [bus])
     z = z + 1e-3 * np.random.default_rng(3).standard_normal(form.n)
     indptr, indices, n = form.pattern

@@ -37,7 +37,6 @@ import numpy as np
 
 import gridforming as gf
 from gridforming import inner
-from gridforming.events import EventContext
 
 REPO = Path(__file__).resolve().parents[1]
 OUT_DIR = REPO / "data" / "results" / "bench_lc_fault"
@@ -77,11 +76,7 @@ def parse_args(argv=None):
 def fault_modes(case, args, params: dict, fault, x: np.ndarray, t: float) -> dict:
     """Fastest and least damped fast mode of the faulted system linearized at (t, x)."""
     system = gf.System(case, args.controller, params, fidelity="lc")
-    ctx = EventContext(system, x, t)
-    fault.expand()[0].apply(ctx)
-    if ctx.new_params() is not None:
-        system.set_params(ctx.P)
-    system.set_network(ctx.net_state)
+    bc.apply_onset(system, fault, x, t)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # not an equilibrium: the local linearization is wanted
         ss = gf.small_signal(system, x, t, form="dae")
